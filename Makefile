@@ -1,0 +1,31 @@
+# The two commands of the README: `make run` and `make test`, from a fresh clone.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: run test setup check bench clean
+
+run: setup
+	$(BIN)/prabench up wiring.yaml
+
+test: setup
+	$(BIN)/pytest
+
+setup: $(STAMP)
+
+# Re-install only when the project's metadata changes (editable install: code is live).
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+check: setup
+	$(BIN)/prabench check wiring.yaml
+
+bench: setup
+	$(BIN)/python benchmarks/pacing.py
+
+clean:
+	rm -rf $(VENV) run build *.egg-info

@@ -1,0 +1,133 @@
+"""``prabench`` (also ``python -m bench``): bring up, check, inspect and fault a bench."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import sys
+
+from bench.clock import MonotonicClock
+from bench.control import FAULT_FIELDS, request
+from bench.errors import BenchError
+from bench.runner import read_state, run_bench
+from bench.sniff import capture_path, follow_lines, render
+from bench.wiring import WiringError, load_wiring
+from emulators.registry import KINDS as EMULATOR_KINDS
+from wires.registry import PROTOCOLS
+
+DEFAULT_WIRING = "wiring.yaml"
+DEFAULT_RUN_DIR = "run"
+
+
+def _load(path: str):
+    return load_wiring(path, emulator_kinds=EMULATOR_KINDS, protocols=PROTOCOLS)
+
+
+def cmd_up(args: argparse.Namespace) -> int:
+    wiring = _load(args.wiring)
+    run_dir = args.run_dir or wiring.bench.run_dir or DEFAULT_RUN_DIR
+    return asyncio.run(run_bench(wiring, run_dir, args.duration))
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    wiring = _load(args.wiring)
+    print(f"{args.wiring}: ok: {len(wiring.wires)} wire(s), {len(wiring.emulators)} "
+          f"emulator(s), {len(wiring.programs)} program(s)")
+    return 0
+
+
+def cmd_ports(args: argparse.Namespace) -> int:
+    try:
+        ports = read_state(args.run_dir)["ports"]
+    except FileNotFoundError:
+        raise BenchError(f"no bench is running in {args.run_dir}") from None
+    for ref, where in ports.items():
+        device = os.path.realpath(where) if os.path.islink(where) else ""
+        print(f"{ref}  {where}" + (f" -> {device}" if device else ""))
+    return 0
+
+
+def cmd_sniff(args: argparse.Namespace) -> int:
+    path = capture_path(args.run_dir, args.wire)
+    if not os.path.exists(path):
+        raise BenchError(f"no capture for wire {args.wire!r} in {args.run_dir} ({path})")
+    state = os.path.join(args.run_dir, "bench.json")
+    lines = follow_lines(path, not args.no_follow, lambda: os.path.exists(state),
+                         MonotonicClock())
+    try:
+        render(lines, sys.stdout, path)
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+def cmd_fault(args: argparse.Namespace) -> int:
+    message = {"op": "fault", "wire": args.wire, "unplug": args.unplug,
+               **{k: getattr(args, k) for k in FAULT_FIELDS}}
+    reply = request(args.run_dir, message)
+    print(f"{args.wire}: " + ", ".join(f"{k}={v:g}" for k, v in reply["faults"].items())
+          + (f"; unplugged for {args.unplug:g} s" if args.unplug else ""))
+    return 0
+
+
+def cmd_status(args: argparse.Namespace) -> int:
+    print(json.dumps(request(args.run_dir, {"op": "status"}), indent=1))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="prabench", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    up = sub.add_parser("up", help="bring up a bench and run it until Ctrl-C or --for")
+    up.add_argument("wiring", nargs="?", default=DEFAULT_WIRING)
+    up.add_argument("--for", dest="duration", type=float, metavar="SECONDS")
+    up.add_argument("--run-dir", help=f"default: bench.run_dir or ./{DEFAULT_RUN_DIR}")
+    up.set_defaults(func=cmd_up)
+
+    check = sub.add_parser("check", help="validate a wiring file")
+    check.add_argument("wiring", nargs="?", default=DEFAULT_WIRING)
+    check.set_defaults(func=cmd_check)
+
+    ports = sub.add_parser("ports", help="list the published ports of a running bench")
+    ports.add_argument("run_dir", nargs="?", default=DEFAULT_RUN_DIR)
+    ports.set_defaults(func=cmd_ports)
+
+    sniff = sub.add_parser("sniff", help="show a wire's traffic (hex + ASCII), live")
+    sniff.add_argument("wire")
+    sniff.add_argument("run_dir", nargs="?", default=DEFAULT_RUN_DIR)
+    sniff.add_argument("--no-follow", action="store_true", help="print what is there, exit")
+    sniff.set_defaults(func=cmd_sniff)
+
+    fault = sub.add_parser("fault", help="change a running wire's faults")
+    fault.add_argument("wire")
+    fault.add_argument("--drop", type=float, help="probability a byte is lost")
+    fault.add_argument("--flip", type=float, help="probability a bit is inverted")
+    fault.add_argument("--latency", type=float, help="fixed added delay, seconds")
+    fault.add_argument("--jitter", type=float, help="random added delay per burst, seconds")
+    fault.add_argument("--unplug", type=float, metavar="SECONDS", help="cut the wire")
+    fault.add_argument("--run-dir", default=DEFAULT_RUN_DIR)
+    fault.set_defaults(func=cmd_fault)
+
+    status = sub.add_parser("status", help="counters of a running bench (JSON)")
+    status.add_argument("run_dir", nargs="?", default=DEFAULT_RUN_DIR)
+    status.set_defaults(func=cmd_status)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except WiringError as e:
+        print(e, file=sys.stderr)
+        return 2
+    except BenchError as e:
+        print(f"prabench: {e}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

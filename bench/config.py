@@ -1,0 +1,113 @@
+"""The validated model of a ``wiring.yaml`` file (what :mod:`bench.wiring` produces).
+
+Every object remembers the line of the YAML node it came from, so later checks (and the
+running bench) can still report ``file:line: path: message``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from bench.line import LineSettings
+
+ENDPOINT_KINDS = ("pty", "device", "url", "tcp-listen", "internal")
+RESTART_POLICIES = ("never", "on-failure")
+
+
+@dataclass(frozen=True, slots=True)
+class FaultSettings:
+    """Fault injection on a wire; all zero means a perfect wire.
+
+    drop: probability that a byte is lost; flip: probability that each bit is inverted;
+    latency: fixed extra delay (s); jitter: extra delay drawn uniformly in [0, jitter) per
+    burst (never reorders bytes).
+    """
+
+    drop: float = 0.0
+    flip: float = 0.0
+    latency: float = 0.0
+    jitter: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class EndSpec:
+    """One end of a wire. ``kind`` selects which of the optional fields apply."""
+
+    wire: str
+    name: str
+    kind: str
+    path: str | None = None  # device
+    url: str | None = None  # url
+    host: str = "127.0.0.1"  # tcp-listen
+    port: int | None = None  # tcp-listen
+    line: int = 0
+
+    @property
+    def ref(self) -> str:
+        """``wire.end``, the name used in captures, placeholders and emulator ports."""
+        return f"{self.wire}.{self.name}"
+
+
+@dataclass(frozen=True, slots=True)
+class WireSpec:
+    """A wire: two ends (or a shared medium with several), its line and its faults."""
+
+    name: str
+    ends: tuple[EndSpec, ...]
+    line_settings: LineSettings = LineSettings()
+    pacing: bool = True
+    strict_line: bool = False
+    medium: bool = False
+    protocol: str = "raw"
+    faults: FaultSettings = FaultSettings()
+    line: int = 0
+
+    def end(self, name: str) -> EndSpec:
+        for e in self.ends:
+            if e.name == name:
+                return e
+        raise KeyError(f"wire {self.name!r} has no end {name!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class EmulatorSpec:
+    """An in-process emulator attached to the ``internal`` end ``wire.end``."""
+
+    name: str
+    kind: str
+    wire: str
+    end: str
+    options: Mapping[str, Any] = field(default_factory=dict)
+    line: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class ProgramSpec:
+    """A supervised program. ``cmd`` still holds its ``{ports.<wire>.<end>}`` placeholders."""
+
+    name: str
+    cmd: tuple[str, ...]
+    restart: str = "never"
+    backoff_initial: float = 0.5
+    backoff_max: float = 10.0
+    env: Mapping[str, str] = field(default_factory=dict)
+    cwd: str | None = None
+    line: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class BenchSettings:
+    run_dir: str | None = None
+    seed: int = 0
+    grace: float = 3.0
+
+
+@dataclass(frozen=True, slots=True)
+class Wiring:
+    source: str
+    bench: BenchSettings
+    wires: Mapping[str, WireSpec]
+    emulators: Mapping[str, EmulatorSpec]
+    programs: Mapping[str, ProgramSpec]
+    world: Mapping[str, Any] = field(default_factory=dict)

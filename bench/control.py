@@ -1,0 +1,109 @@
+"""The control socket: change a running bench from outside, over ``<run-dir>/control.sock``.
+
+A Unix socket (never a network port), one JSON object per line each way::
+
+    {"op": "status"}                                   -> {"ok": true, "wires": {...}}
+    {"op": "fault", "wire": "w", "drop": 0.01, ...}    -> {"ok": true, "faults": {...}}
+    {"op": "unplug", "wire": "w", "seconds": 2.0}      -> {"ok": true}
+    {"op": "ports"}                                    -> {"ok": true, "ports": {...}}
+
+A failed request answers ``{"ok": false, "error": "..."}``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import socket
+from typing import Any, Callable
+
+from bench.errors import BenchError, ControlError
+from bench.panel import Panel
+
+SOCKET_NAME = "control.sock"
+FAULT_FIELDS = ("drop", "flip", "latency", "jitter")
+
+
+def socket_path(run_dir: str) -> str:
+    return os.path.join(run_dir, SOCKET_NAME)
+
+
+def handle(panel: Panel, request: dict[str, Any],
+           programs: Callable[[], dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Answer one request (pure dispatch; the server only moves lines)."""
+    op = request.get("op")
+    if op == "status":
+        return {"ok": True, "wires": panel.status(),
+                "programs": programs() if programs else {}}
+    if op == "ports":
+        return {"ok": True, "ports": panel.ports}
+    if op == "fault":
+        changes = {k: float(request[k]) for k in FAULT_FIELDS if request.get(k) is not None}
+        faults = panel.set_faults(str(request.get("wire")), **changes)
+        if request.get("unplug") is not None:
+            panel.unplug(str(request["wire"]), float(request["unplug"]))
+        return {"ok": True, "faults": {k: getattr(faults, k) for k in FAULT_FIELDS}}
+    if op == "unplug":
+        panel.unplug(str(request.get("wire")), float(request.get("seconds", 0)))
+        return {"ok": True}
+    raise ControlError(f"unknown op {op!r} (expected status, ports, fault, unplug)")
+
+
+class ControlServer:
+    def __init__(self, panel: Panel) -> None:
+        self._panel = panel
+        self.path = socket_path(panel.run_dir)
+        self._server: asyncio.AbstractServer | None = None
+        self.extra_status: Callable[[], dict[str, Any]] | None = None
+
+    async def start(self) -> None:
+        if os.path.exists(self.path):
+            os.unlink(self.path)
+        self._server = await asyncio.start_unix_server(self._serve, path=self.path)
+        os.chmod(self.path, 0o600)
+
+    async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        try:
+            while line := await reader.readline():
+                try:
+                    reply = handle(self._panel, json.loads(line), self.extra_status)
+                except (BenchError, ValueError, TypeError, AttributeError) as e:
+                    reply = {"ok": False, "error": str(e)}
+                writer.write(json.dumps(reply).encode() + b"\n")
+                await writer.drain()
+        except ConnectionError:
+            pass
+        finally:
+            writer.close()
+
+    async def stop(self) -> None:
+        if self._server is not None:
+            self._server.close()
+            await self._server.wait_closed()
+            self._server = None
+        if os.path.exists(self.path):
+            os.unlink(self.path)
+
+
+def request(run_dir: str, message: dict[str, Any], timeout: float = 5.0) -> dict[str, Any]:
+    """Send one request to the bench running in ``run_dir`` and return its reply."""
+    path = socket_path(run_dir)
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as sock:
+        sock.settimeout(timeout)
+        try:
+            sock.connect(path)
+        except OSError as e:
+            raise ControlError(f"no bench is running in {run_dir} ({path}: {e.strerror})") \
+                from None
+        sock.sendall(json.dumps(message).encode() + b"\n")
+        data = b""
+        while not data.endswith(b"\n"):
+            chunk = sock.recv(65536)
+            if not chunk:
+                break
+            data += chunk
+    reply = json.loads(data or b"{}")
+    if not reply.get("ok"):
+        raise ControlError(reply.get("error", "the bench closed the connection"))
+    return reply

@@ -1,0 +1,153 @@
+"""The endpoint contract: what a wire needs from whatever sits at one of its ends.
+
+An endpoint delivers what it reads to ``ctx.on_data(endpoint, bytes)`` on the event loop,
+accepts ``write(bytes)`` without ever blocking the loop, and can pause reading (the relay
+applies back-pressure when a paced lane's queue is full, as a UART's full transmit buffer
+blocks the writer). Bytes a receiver does not take are buffered up to ``WRITE_LIMIT`` and
+beyond that dropped and counted as ``overruns`` — what a real UART does when nobody reads.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Callable, ClassVar
+
+from bench.clock import LoopClock
+from bench.config import EndSpec, WireSpec
+from bench.line import LineSettings
+
+WRITE_LIMIT = 64 * 1024
+
+
+@dataclass(slots=True)
+class EndpointStats:
+    bytes_read: int = 0
+    bytes_written: int = 0
+    overruns: int = 0
+    lost_disconnected: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return {k: getattr(self, k) for k in self.__slots__}
+
+
+@dataclass
+class EndpointContext:
+    """What the bench lends an endpoint."""
+
+    clock: LoopClock
+    run_dir: str
+    on_data: Callable[["Endpoint", bytes], None]
+    report: Callable[[str], None] = print
+    devices: dict[str, object] = field(default_factory=dict)  # internal end ref -> device
+
+
+class Endpoint(ABC):
+    """One end of a wire."""
+
+    kind: ClassVar[str]
+
+    def __init__(self, spec: EndSpec, wire: WireSpec, ctx: EndpointContext) -> None:
+        self.spec = spec
+        self.wire = wire
+        self.ctx = ctx
+        self.stats = EndpointStats()
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def ref(self) -> str:
+        return self.spec.ref
+
+    @property
+    @abstractmethod
+    def published(self) -> str:
+        """Where a user reaches this end (path, URL, address) for the ports table."""
+
+    @abstractmethod
+    async def open(self) -> None: ...
+
+    @abstractmethod
+    def write(self, data: bytes) -> None: ...
+
+    @abstractmethod
+    def close(self) -> None: ...
+
+    def pause_reading(self) -> None:  # noqa: B027 - optional for sources that cannot pause
+        pass
+
+    def resume_reading(self) -> None:  # noqa: B027
+        pass
+
+    def line_settings(self) -> LineSettings | None:
+        """Line settings the attached program chose, when observable (ptys); else None."""
+        return None
+
+    def input_check(self) -> bool:
+        """Whether this end's receiver flags framing/parity errors (termios INPCK).
+
+        Only a pty tells; pyserial clears INPCK, so False is what most programs have.
+        """
+        return False
+
+    def _received(self, data: bytes) -> None:
+        self.stats.bytes_read += len(data)
+        self.ctx.on_data(self, data)
+
+
+class FdWriter:
+    """Non-blocking writes to a file descriptor with a bounded backlog."""
+
+    def __init__(self, endpoint: Endpoint) -> None:
+        self._ep = endpoint
+        self._fd: int | None = None
+        self._backlog = bytearray()
+
+    def attach(self, fd: int | None) -> None:
+        if self._fd is not None and self._backlog:
+            self._ep.ctx.clock.loop.remove_writer(self._fd)
+        self._fd = fd
+        self._backlog.clear()
+
+    def write(self, data: bytes) -> None:
+        stats = self._ep.stats
+        if self._fd is None:
+            stats.lost_disconnected += len(data)
+            return
+        if self._backlog:
+            self._queue(data)
+            return
+        written = self._try(data)
+        if written < len(data):
+            self._queue(data[written:])
+            self._ep.ctx.clock.loop.add_writer(self._fd, self._flush)
+
+    def _try(self, data: bytes) -> int:
+        try:
+            n = os.write(self._fd, data)  # type: ignore[arg-type]
+        except BlockingIOError:
+            return 0
+        except OSError as e:
+            if e.errno in (errno.EIO, errno.EPIPE, errno.ECONNRESET):
+                self._ep.stats.lost_disconnected += len(data)
+                return len(data)
+            raise
+        self._ep.stats.bytes_written += n
+        return n
+
+    def _queue(self, data: bytes) -> None:
+        room = WRITE_LIMIT - len(self._backlog)
+        if len(data) > room:
+            self._ep.stats.overruns += len(data) - max(room, 0)
+            data = data[: max(room, 0)]
+        self._backlog += data
+
+    def _flush(self) -> None:
+        n = self._try(bytes(self._backlog))
+        del self._backlog[:n]
+        if not self._backlog and self._fd is not None:
+            self._ep.ctx.clock.loop.remove_writer(self._fd)

@@ -1,0 +1,126 @@
+"""The patch panel: every wire of a wiring, its endpoints and emulators, on one event loop.
+
+``Panel.start`` opens all endpoints (publishing pty links), attaches the in-process
+emulators and starts the captures; ``Panel.stop`` undoes all of it, removing links and
+closing every pty. Run-time changes (faults, unplug) come through :meth:`Panel.set_faults`
+and :meth:`Panel.unplug`, which the control socket calls.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from typing import Any, Callable
+
+from bench.clock import LoopClock
+from bench.config import FaultSettings, Wiring
+from bench.endpoints import KINDS, Endpoint, EndpointContext
+from bench.errors import BenchError, ControlError
+from bench.scheduler import Scheduler
+from bench.tap import Capture
+from bench.wire import Wire
+from emulators.registry import device_class
+
+
+class Panel:
+    def __init__(self, wiring: Wiring, run_dir: str, clock: LoopClock,
+                 report: Callable[[str], None] = print, world: Any = None) -> None:
+        self.wiring = wiring
+        self.run_dir = os.path.abspath(run_dir)
+        self.clock = clock
+        self.report = report
+        self.world = world
+        self.scheduler = Scheduler(clock)
+        self.wires: dict[str, Wire] = {}
+        self.devices: dict[str, Any] = {}
+        self._opened: list[Endpoint] = []
+        self._captures: list[Capture] = []
+
+    @property
+    def ports(self) -> dict[str, str]:
+        """``wire.end`` -> where it is published, for every end."""
+        return {ep.ref: ep.published for w in self.wires.values()
+                for ep in w.endpoints.values()}
+
+    async def start(self) -> None:
+        for sub in ("ports", "capture", "logs"):
+            os.makedirs(os.path.join(self.run_dir, sub), exist_ok=True)
+        for emu in self.wiring.emulators.values():
+            try:
+                cls = device_class(emu.kind)
+                self.devices[f"{emu.wire}.{emu.end}"] = cls(emu.options, self.world)
+            except (KeyError, ValueError) as e:
+                raise BenchError(f"{self.wiring.source}:{emu.line}: emulators.{emu.name}: "
+                                 f"{e.args[0]}") from e
+        try:
+            for spec in self.wiring.wires.values():
+                await self._start_wire(spec)
+        except BaseException:
+            self.stop()
+            raise
+
+    async def _start_wire(self, spec) -> None:
+        endpoints: dict[str, Endpoint] = {}
+        wire: Wire | None = None
+
+        def on_data(ep: Endpoint, data: bytes) -> None:
+            wire.on_data(ep, data)  # type: ignore[union-attr]
+
+        ctx = EndpointContext(self.clock, self.run_dir, on_data, self.report, self.devices)
+        for end in spec.ends:
+            endpoints[end.name] = KINDS[end.kind](end, spec, ctx)
+        capture = Capture(os.path.join(self.run_dir, "capture", f"{spec.name}.jsonl"),
+                          {"wire": spec.name, "protocol": spec.protocol,
+                           "line": str(spec.line_settings), "pacing": spec.pacing,
+                           "ends": {e.name: e.kind for e in spec.ends}}, self.clock)
+        self._captures.append(capture)
+        wire = Wire(spec, endpoints, self.scheduler, capture, self.wiring.bench.seed,
+                    self.report)
+        self.wires[spec.name] = wire
+        for ep in endpoints.values():
+            await ep.open()
+            self._opened.append(ep)
+
+    def wire(self, name: str) -> Wire:
+        try:
+            return self.wires[name]
+        except KeyError:
+            raise ControlError(f"unknown wire {name!r} (wires: {', '.join(self.wires)})") \
+                from None
+
+    def set_faults(self, name: str, **changes: float) -> FaultSettings:
+        wire = self.wire(name)
+        try:
+            faults = dataclasses.replace(wire.faults, **changes)
+        except TypeError as e:
+            raise ControlError(str(e)) from None
+        for field in ("drop", "flip"):
+            if not 0 <= getattr(faults, field) <= 1:
+                raise ControlError(f"{field} must be a probability in [0, 1]")
+        for field in ("latency", "jitter"):
+            if getattr(faults, field) < 0:
+                raise ControlError(f"{field} must be >= 0 seconds")
+        wire.set_faults(faults)
+        self.report(f"{name}: faults now {faults}")
+        return faults
+
+    def unplug(self, name: str, seconds: float) -> None:
+        if seconds < 0:
+            raise ControlError("unplug duration must be >= 0 seconds")
+        self.wire(name).unplug(self.clock.now(), seconds)
+        self.report(f"{name}: unplugged for {seconds:g} s")
+
+    def status(self) -> dict[str, Any]:
+        return {name: w.status() for name, w in self.wires.items()}
+
+    def stop(self) -> None:
+        self.scheduler.cancel_all()
+        while self._opened:
+            ep = self._opened.pop()
+            try:
+                ep.close()
+            except OSError as e:
+                self.report(f"{ep.ref}: close failed: {e}")
+        for cap in self._captures:
+            cap.close()
+        self._captures.clear()

@@ -1,0 +1,88 @@
+"""``prabench up``: bring a wiring to life, report, and take it all down cleanly.
+
+Order of events: panel (ptys, links, captures, emulators) → control socket → state file
+``bench.json`` → ports table → programs. On Ctrl-C, SIGTERM or the end of ``--for``, the
+reverse: programs (SIGTERM, then SIGKILL after the grace period), control socket, panel
+(links removed, ptys closed), state file.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import signal
+import sys
+from typing import TextIO
+
+from bench.clock import LoopClock
+from bench.config import Wiring
+from bench.control import ControlServer
+from bench.panel import Panel
+from bench.supervisor import Supervisor
+
+STATE_FILE = "bench.json"
+
+def ports_table(panel: Panel) -> list[str]:
+    rows = [("END", "KIND", "PUBLISHED")]
+    for wire in panel.wires.values():
+        for ep in wire.endpoints.values():
+            where = ep.published
+            device = getattr(ep, "device", "")
+            rows.append((ep.ref, ep.kind, f"{where} -> {device}" if device else where))
+    widths = [max(len(r[i]) for r in rows) for i in range(2)]
+    return [f"{r[0]:<{widths[0]}}  {r[1]:<{widths[1]}}  {r[2]}" for r in rows]
+
+async def run_bench(wiring: Wiring, run_dir: str, duration: float | None = None,
+                    out: TextIO = sys.stdout) -> int:
+    clock = LoopClock()
+    t0 = clock.now()
+
+    def report(message: str) -> None:
+        out.write(f"[{clock.now() - t0:8.3f}] {message}\n")
+        out.flush()
+
+    run_dir = os.path.abspath(run_dir)
+    panel = Panel(wiring, run_dir, clock, report)
+    await panel.start()
+    control = ControlServer(panel)
+    supervisor: Supervisor | None = None
+    state_path = os.path.join(run_dir, STATE_FILE)
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    try:
+        await control.start()
+        with open(state_path, "w", encoding="utf-8") as f:
+            json.dump({"pid": os.getpid(), "wiring": os.path.abspath(wiring.source),
+                       "ports": panel.ports, "control": control.path}, f, indent=1)
+        out.write("\n".join(ports_table(panel)) + "\n")
+        out.flush()
+        supervisor = Supervisor(wiring.programs, panel.ports, run_dir,
+                                os.path.dirname(os.path.abspath(wiring.source)), clock,
+                                report, wiring.bench.grace)
+        control.extra_status = supervisor.status
+        await supervisor.start()
+        report(f"bench up: {len(panel.wires)} wire(s), {len(wiring.programs)} program(s)"
+               + (f", for {duration:g} s" if duration is not None else "; Ctrl-C to stop"))
+        try:
+            await asyncio.wait_for(stop.wait(), duration)
+        except asyncio.TimeoutError:
+            pass
+        report("stopping")
+    finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+        if supervisor is not None:
+            await supervisor.stop()
+        await control.stop()
+        panel.stop()
+        if os.path.exists(state_path):
+            os.unlink(state_path)
+    report("bench down")
+    return 0
+
+def read_state(run_dir: str) -> dict:
+    with open(os.path.join(run_dir, STATE_FILE), encoding="utf-8") as f:
+        return json.load(f)

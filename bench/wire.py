@@ -1,0 +1,151 @@
+"""A running wire: its endpoints, one paced and faulted :class:`Lane` per direction, a tap.
+
+Two ends make two lanes; a shared medium of N members makes N·(N-1), so every byte one
+member sends reaches each other member on its own paced lane.
+
+Back-pressure: when a lane from a sender holds more than ``HIGH_WATER`` undelivered bytes
+(about a kernel tty buffer), the bench stops reading that sender, so its writes block in
+the pty as they would on a UART whose transmit buffer is full; reading resumes below
+``LOW_WATER``.
+
+Line check: before forwarding a burst, the sender's and each receiver's line settings are
+read back (ptys only, see :mod:`bench.endpoints.pty`). Differences from the wire's settings
+are counted per end and reported once per episode; with ``strict_line`` the burst is
+garbled as the receiving UART would sample it (:func:`bench.uart.garble`).
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+
+from bench.config import FaultSettings, WireSpec
+from bench.endpoints import Endpoint
+from bench.lane import Lane
+from bench.line import LineSettings
+from bench.scheduler import Scheduler
+from bench.tap import Capture
+from bench.uart import garble, mismatch
+
+HIGH_WATER = 4096
+LOW_WATER = 1024
+
+
+@dataclass(slots=True)
+class _LaneService:
+    """Binds a pure lane to its receiving endpoint for the scheduler."""
+
+    wire: "Wire"
+    lane: Lane
+    src: Endpoint
+    dst: Endpoint
+
+    def next_due(self) -> float | None:
+        return self.lane.next_due()
+
+    def serve(self, now: float) -> None:
+        data = self.lane.take_due(now)
+        if data:
+            self.dst.write(data)
+            if self.wire.recording_deliveries:
+                self.wire.capture.record(now, data, receiver=self.dst.name)
+        if self.lane.pending < LOW_WATER:
+            self.wire.maybe_resume(self.src)
+
+
+def lane_seed(seed: int, wire: str, src: str, dst: str) -> int:
+    """A stable per-lane seed (``hash()`` of str is salted per process, so not that)."""
+    return (seed << 32) ^ zlib.crc32(f"{wire}/{src}>{dst}".encode())
+
+
+class Wire:
+    def __init__(self, spec: WireSpec, endpoints: dict[str, Endpoint], scheduler: Scheduler,
+                 capture: Capture, seed: int, report) -> None:
+        self.spec = spec
+        self.endpoints = endpoints
+        self.capture = capture
+        self._scheduler = scheduler
+        self._report = report
+        self.faults = spec.faults
+        char_time = spec.line_settings.char_time if spec.pacing else 0.0
+        self._lanes: dict[str, list[_LaneService]] = {name: [] for name in endpoints}
+        for src in endpoints.values():
+            for dst in endpoints.values():
+                if src is not dst:
+                    lane = Lane(src.name, dst.name, char_time,
+                                seed=lane_seed(seed, spec.name, src.name, dst.name),
+                                faults=spec.faults, data_bits=spec.line_settings.bytesize)
+                    self._lanes[src.name].append(_LaneService(self, lane, src, dst))
+        self._paused: set[str] = set()
+        self.mismatch_bursts = {name: 0 for name in endpoints}
+        self._mismatch_state: dict[str, tuple[str, ...]] = {name: () for name in endpoints}
+
+    @property
+    def lanes(self) -> list[Lane]:
+        return [svc.lane for services in self._lanes.values() for svc in services]
+
+    @property
+    def recording_deliveries(self) -> bool:
+        return self.faults.drop > 0 or self.faults.flip > 0
+
+    def set_faults(self, faults: FaultSettings) -> None:
+        self.faults = faults
+        for lane in self.lanes:
+            lane.faults = faults
+
+    def unplug(self, now: float, seconds: float) -> None:
+        for lane in self.lanes:
+            lane.cut_until = now + seconds
+
+    def on_data(self, src: Endpoint, data: bytes) -> None:
+        now = self._scheduler.clock.now()
+        self.capture.record(now, data, sender=src.name)
+        tx = self._effective(src)
+        full = False
+        for svc in self._lanes[src.name]:
+            rx = self._effective(svc.dst)
+            payload = data
+            if tx != rx and self.spec.strict_line:
+                payload = garble(data, tx, rx, inpck=svc.dst.input_check())
+            svc.lane.accept(now, payload)
+            self._scheduler.kick(svc)
+            full = full or svc.lane.pending > HIGH_WATER
+        if full and src.name not in self._paused:
+            self._paused.add(src.name)
+            src.pause_reading()
+
+    def maybe_resume(self, src: Endpoint) -> None:
+        if src.name in self._paused and all(
+                svc.lane.pending < LOW_WATER for svc in self._lanes[src.name]):
+            self._paused.discard(src.name)
+            src.resume_reading()
+
+    def _effective(self, ep: Endpoint) -> LineSettings:
+        """The settings ``ep``'s UART really uses; notes when they differ from the wire's."""
+        wire_line = self.spec.line_settings
+        seen = ep.line_settings()
+        if seen is None or seen == wire_line:
+            if self._mismatch_state[ep.name]:
+                self._mismatch_state[ep.name] = ()
+                self._report(f"{self.spec.name}.{ep.name}: line settings match the wire again")
+            return wire_line
+        diffs = tuple(mismatch(seen, wire_line))
+        self.mismatch_bursts[ep.name] += 1
+        if diffs != self._mismatch_state[ep.name]:
+            self._mismatch_state[ep.name] = diffs
+            self._report(f"{self.spec.name}.{ep.name}: line mismatch: {', '.join(diffs)}"
+                         + (" (garbling)" if self.spec.strict_line else ""))
+        return seen
+
+    def status(self) -> dict:
+        return {
+            "line": str(self.spec.line_settings),
+            "pacing": self.spec.pacing,
+            "strict_line": self.spec.strict_line,
+            "faults": {k: getattr(self.faults, k) for k in self.faults.__slots__},
+            "lanes": {f"{l.src}>{l.dst}": l.stats.as_dict() for l in self.lanes},
+            "ends": {name: {"published": ep.published, "kind": ep.kind,
+                            "line_mismatch_bursts": self.mismatch_bursts[name],
+                            **ep.stats.as_dict()}
+                     for name, ep in self.endpoints.items()},
+        }

@@ -1,0 +1,603 @@
+"""Load and validate a ``wiring.yaml`` file into :class:`bench.config.Wiring`.
+
+Contract:
+
+* :func:`load_wiring` and :func:`parse_wiring` return a fully validated :class:`Wiring` or
+  raise :class:`WiringError`; no other exception escapes, whatever the input.
+* Every problem reads ``FILE:LINE: field.path: message`` (LINE is 1-based, the line of the
+  YAML node at fault). All problems are collected in one pass and sorted by line.
+* The text is read with ``yaml.compose`` rather than ``safe_load``: the node tree keeps line
+  numbers and shows duplicate keys, which ``safe_load`` silently collapses to the last one.
+* The schema lives in one place, the ``*_FIELDS`` tables. The rest is a generic reader of
+  those tables plus the checks that span entries (ends, emulators, placeholders).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import os
+import re
+import shlex
+from dataclasses import dataclass
+from typing import Any, Callable, Collection, Mapping
+
+import yaml
+from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
+
+from bench.config import (ENDPOINT_KINDS, RESTART_POLICIES, BenchSettings, EmulatorSpec,
+                          EndSpec, FaultSettings, ProgramSpec, WireSpec, Wiring)
+from bench.errors import BenchError
+from bench.line import BYTESIZES, PARITIES, STOPBITS, LineSettings
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One thing wrong with a wiring file, located at a line."""
+
+    file: str
+    line: int
+    path: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}: {self.path}: {self.message}"
+
+
+class WiringError(BenchError):
+    """A wiring file is unreadable or invalid; ``str()`` lists every problem, one per line."""
+
+    def __init__(self, problems: list[Problem]) -> None:
+        self.problems = list(problems)
+        super().__init__("\n".join(map(str, self.problems)))
+
+    def __reduce__(self):  # keep .problems when pickled (e.g. sent to another process)
+        return (type(self), (self.problems,))
+
+
+# A valid placeholder: {ports.<wire>.<end>} or {run_dir}.
+PLACEHOLDER_RE = re.compile(
+    r"\{(?:ports\.(?P<wire>[A-Za-z0-9_-]+)\.(?P<end>[A-Za-z0-9_-]+)|(?P<run_dir>run_dir))\}")
+# Whatever looks like a placeholder, or its escaped form {{...}} (meaning a literal {...});
+# a shell's ${...} is left alone.
+_TOKEN_RE = re.compile(
+    r"(?<!\$)(?:\{\{(?P<esc>[A-Za-z_][A-Za-z0-9_.-]*)\}\}|\{[A-Za-z_][A-Za-z0-9_.-]*\})")
+_NAME_RE = re.compile(r"[A-Za-z0-9_-]+")
+_ENV_NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_PORT_REF_RE = re.compile(r"([A-Za-z0-9_-]+)\.([A-Za-z0-9_-]+)")
+_MAP, _SEQ, _MERGE, _NULL = (f"tag:yaml.org,2002:{t}" for t in ("map", "seq", "merge", "null"))
+_WILDCARD_HOSTS = {"0.0.0.0", "::"}
+_MAX_DEPTH = 64  # nesting limit of pass-through data, well inside Python's recursion limit
+_BAD = object()  # a check failed and has reported why
+_COLL = object()  # "this is a collection", where a scalar value was asked for
+_REQUIRED = object()
+
+
+def expand(arg: str, ports: Mapping[str, str], run_dir: str) -> str:
+    """``arg`` with ``{ports.w.e}`` -> ``ports["w.e"]``, ``{run_dir}`` -> ``run_dir`` and
+    ``{{name}}`` -> ``{name}``. Anything else is left alone (validation rejected it)."""
+    def sub(m: re.Match[str]) -> str:
+        if m["esc"] is not None:
+            return "{" + m["esc"] + "}"
+        if (p := PLACEHOLDER_RE.fullmatch(m[0])) is None or p["run_dir"]:
+            return run_dir if p else m[0]
+        ref = f"{p['wire']}.{p['end']}"
+        if ref not in ports:
+            raise BenchError(f"{m[0]}: port {ref} has not been published")
+        return ports[ref]
+    return _TOKEN_RE.sub(sub, arg)
+
+
+class _Ctx:
+    """One parse: where problems go, the names known at load time, a cache for aliases."""
+
+    def __init__(self, source: str, emulator_kinds: Collection[str] | None,
+                 protocols: Collection[str] | None) -> None:
+        self.source, self.emulator_kinds, self.protocols = source, emulator_kinds, protocols
+        self.problems: list[Problem] = []
+        self.loader = yaml.SafeLoader("")  # only its scalar constructors are used
+        self.data: dict[int, Any] = {}  # node id -> pass-through value (aliases stay shared)
+        self.visiting: set[int] = set()  # catches aliases that contain themselves
+
+    def err(self, where: Node | int, path: str, message: str) -> None:
+        line = where if isinstance(where, int) else _line(where)
+        self.problems.append(Problem(self.source, line, path or "(document)", message))
+
+
+def _line(node: Node) -> int:
+    return node.start_mark.line + 1 if node.start_mark else 1
+
+
+def _join(path: str, name: str) -> str:
+    return f"{path}.{name}" if path else name
+
+
+def _is_null(node: Node) -> bool:
+    return isinstance(node, ScalarNode) and node.tag == _NULL
+
+
+def _describe(node: Node, value: Any) -> str:
+    if not isinstance(node, ScalarNode):
+        return "a mapping" if isinstance(node, MappingNode) else "a list"
+    text = "null" if value is None else repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _scalar(ctx: _Ctx, node: Node, path: str) -> Any:
+    """The Python value of a scalar node, by its tag; ``_COLL`` or ``_BAD`` otherwise."""
+    if not isinstance(node, ScalarNode):
+        return _COLL
+    try:
+        return ctx.loader.construct_object(node, deep=True)  # deep: '!!map x' fails now
+    except Exception:  # bad explicit tags (!!int x, !!timestamp y) fail in assorted ways
+        tag = node.tag.replace("tag:yaml.org,2002:", "!!")
+        ctx.err(node, path, f"invalid {tag} value {_describe(node, node.value)}"
+                if node.tag in ctx.loader.yaml_constructors else f"unsupported tag {tag!r}")
+        return _BAD
+
+
+def _entries(ctx: _Ctx, node: Node, path: str,
+             dup_noun: str | None = None) -> list[tuple[ScalarNode, Node]] | None:
+    """A mapping's pairs (null counts as empty); bad keys and duplicates are reported."""
+    if _is_null(node):
+        return []
+    if not isinstance(node, MappingNode) or node.tag != _MAP:
+        if isinstance(node, MappingNode):
+            ctx.err(node, path, f"unsupported tag {node.tag!r}")
+        elif (v := _scalar(ctx, node, path)) is not _BAD:
+            ctx.err(node, path, f"expected a mapping, got {_describe(node, v)}")
+        return None
+    pairs, first = [], {}
+    for key, value in node.value:
+        if key.tag == _MERGE or not isinstance(key, ScalarNode):
+            ctx.err(key, path, "merge keys ('<<') are not supported" if key.tag == _MERGE
+                    else f"mapping keys must be scalars, got {_describe(key, None)}")
+            continue
+        if key.value in first:  # compared as written: 1 and "1" both name wire '1'
+            what = f"duplicate {dup_noun} name" if dup_noun else "duplicate key"
+            ctx.err(key, _join(path, key.value),
+                    f"{what} {key.value!r} (first defined at line {first[key.value]})")
+        else:
+            first[key.value] = _line(key)
+            pairs.append((key, value))
+    return pairs
+
+
+# --- Field checks: (ctx, node, path) -> value, or _BAD once the problem is reported. ---
+
+Check = Callable[[_Ctx, Node, str], Any]
+Refine = Callable[[_Ctx, Node, str, Any], Any]
+
+
+def _typed(ok: Callable[[Any], bool], what: str, refine: Refine | None = None) -> Check:
+    """A scalar that must satisfy ``ok``; ``refine`` then checks (and may convert) it."""
+    def check(ctx: _Ctx, node: Node, path: str) -> Any:
+        v = _scalar(ctx, node, path)
+        if v is not _BAD and (v is _COLL or not ok(v)):
+            ctx.err(node, path, f"expected {what}, got {_describe(node, v)}")
+            return _BAD
+        return v if v is _BAD or refine is None else refine(ctx, node, path, v)
+    return check
+
+
+def _number(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+            integer: bool = False) -> Check:
+    def in_range(ctx: _Ctx, node: Node, path: str, v: Any) -> Any:
+        if (lo is None or (v > lo if lo_open else v >= lo)) and (hi is None or v <= hi):
+            return v if integer else float(v)
+        rule = f"between {lo} and {hi}" if hi is not None else f"{'>' if lo_open else '>='} {lo}"
+        ctx.err(node, path, f"must be {rule}, got {v!r}")
+        return _BAD
+    if integer:  # type(), not isinstance(): YAML's true is no integer
+        return _typed(lambda v: type(v) is int, "an integer", in_range)
+    return _typed(lambda v: type(v) in (int, float) and math.isfinite(v), "a number", in_range)
+
+
+def _nonempty(ctx: _Ctx, node: Node, path: str, v: str) -> Any:
+    if v == "":
+        ctx.err(node, path, "must not be empty")
+        return _BAD
+    return v
+
+
+_boolean = _typed(lambda v: type(v) is bool, "a boolean (true/false, on/off)")
+_text = _typed(lambda v: isinstance(v, str), "a string", _nonempty)
+# One argv or env string: numbers and booleans are taken exactly as written.
+_arg = _typed(lambda v: v is not None, "a string",
+              lambda ctx, node, path, v: v if isinstance(v, str) else node.value)
+
+
+def _optional(check: Check) -> Check:
+    return lambda ctx, node, path: None if _is_null(node) else check(ctx, node, path)
+
+
+def _choice(options: tuple, template: str = "expected one of: {options}; got {got}") -> Check:
+    def check(ctx: _Ctx, node: Node, path: str) -> Any:
+        v = _scalar(ctx, node, path)
+        for o in options:  # 'stopbits: 1' matches 1, but 'true' (== 1 in Python) does not
+            if type(v) is not bool and isinstance(v, str) == isinstance(o, str) and v == o:
+                return o
+        if v is not _BAD:
+            ctx.err(node, path, template.format(options=", ".join(map(str, options)),
+                                                got=_describe(node, v)))
+        return _BAD
+    return check
+
+
+def _known(attr: str, noun: str) -> Check:
+    """A name checked against the list given at load time (None: anything goes)."""
+    def check(ctx: _Ctx, node: Node, path: str) -> Any:
+        v, known = _text(ctx, node, path), getattr(ctx, attr)
+        if v is _BAD or known is None or v in known:
+            return v
+        listed = ", ".join(sorted(map(str, known))) or "none registered"
+        ctx.err(node, path, f"unknown {noun} {v!r} (expected one of: {listed})")
+        return _BAD
+    return check
+
+
+def _command(ctx: _Ctx, node: Node, path: str) -> Any:
+    """argv as [(arg, line, path)]: a list of strings, or one string split like a shell."""
+    if isinstance(node, SequenceNode) and node.tag == _SEQ:
+        subs = [(n, f"{path}[{i}]") for i, n in enumerate(node.value)]
+        args = [(a, _line(n), sub) for n, sub in subs if (a := _arg(ctx, n, sub)) is not _BAD]
+        given = len(subs)
+    else:
+        text = _typed(lambda v: isinstance(v, str), "a list or a string")(ctx, node, path)
+        try:
+            args = [] if text is _BAD else [(a, _line(node), path) for a in shlex.split(text)]
+        except ValueError as e:  # unbalanced quotes
+            ctx.err(node, path, f"cannot split command: {e}")
+            return _BAD
+        given = text is _BAD or len(args)
+    if not given:
+        ctx.err(node, path, "must not be empty")
+    return args
+
+
+def _env(ctx: _Ctx, node: Node, path: str) -> Any:
+    """Environment as [(name, value, line, path)]."""
+    out = []
+    for key, value in _entries(ctx, node, path) or []:
+        sub = _join(path, key.value)
+        if not _ENV_NAME_RE.fullmatch(key.value):
+            ctx.err(key, sub, f"invalid environment variable name {key.value!r} "
+                              "(letters, digits and '_', not starting with a digit)")
+        elif (text := _arg(ctx, value, sub)) is not _BAD:
+            out.append((key.value, text, _line(value), sub))
+    return out
+
+
+def _data(ctx: _Ctx, node: Node, path: str, depth: int = 0) -> Any:
+    """Pass-through data as plain Python: dicts, lists and scalars."""
+    if isinstance(node, ScalarNode):
+        return None if (v := _scalar(ctx, node, path)) is _BAD else v
+    if id(node) in ctx.data:
+        return ctx.data[id(node)]
+    if id(node) in ctx.visiting or depth > _MAX_DEPTH:
+        ctx.err(node, path, "nested too deeply" if depth > _MAX_DEPTH
+                else "alias refers to itself")
+        return None
+    ctx.visiting.add(id(node))
+    if isinstance(node, SequenceNode):
+        out: Any = [_data(ctx, n, f"{path}[{i}]", depth + 1) for i, n in enumerate(node.value)]
+        if node.tag != _SEQ:
+            ctx.err(node, path, f"unsupported tag {node.tag!r}")
+    else:
+        out = {k: _data(ctx, v, _join(path, key.value), depth + 1)
+               for key, v in _entries(ctx, node, path) or []
+               if (k := _scalar(ctx, key, path)) is not _BAD}
+    ctx.visiting.discard(id(node))
+    ctx.data[id(node)] = out
+    return out
+
+
+def _data_map(ctx: _Ctx, node: Node, path: str) -> Any:
+    if isinstance(node, MappingNode):
+        return _data(ctx, node, path)
+    return _BAD if _entries(ctx, node, path) is None else {}  # reports all but null
+
+
+# --- The schema: one table per kind of mapping; defaults come from bench.config. ---
+
+@dataclass(frozen=True)
+class _Field:
+    check: Check
+    default: Any = _REQUIRED
+    doc: str = ""
+    kinds: tuple[str, ...] | None = None  # endpoint kinds the field belongs to (None: all)
+
+
+@dataclass
+class _Got:
+    """A mapping read against a field table: values (defaults filled in), nodes, its line."""
+
+    values: dict[str, Any]
+    nodes: dict[str, Node]
+    line: int
+    bad: set[str] = dataclasses.field(default_factory=set)  # fields that failed their check
+
+    def __getitem__(self, name: str) -> Any:
+        return self.values[name]
+
+
+def _read_table(ctx: _Ctx, node: Node, path: str, fields: Mapping[str, _Field], line: int,
+                noun: str = "field") -> _Got | None:
+    """Check each field of a mapping; missing required fields are reported at ``line``."""
+    if (entries := _entries(ctx, node, path)) is None:
+        return None
+    got = _Got({}, {}, line)
+    for key, value in entries:
+        if key.value not in fields:
+            ctx.err(key, _join(path, key.value),
+                    f"unknown {noun} (expected one of: {', '.join(fields)})")
+        else:
+            got.nodes[key.value] = value
+            got.values[key.value] = fields[key.value].check(ctx, value, _join(path, key.value))
+    kind = got.values.get("kind")  # an endpoint's kind decides which other fields belong
+    for name, f in fields.items():
+        belongs = f.kinds is None or kind in f.kinds
+        if name in got.nodes and not belongs and kind in ENDPOINT_KINDS:
+            allowed = ", ".join(n for n, g in fields.items() if g.kinds is None or kind in g.kinds)
+            ctx.err(got.nodes[name], _join(path, name),
+                    f"not allowed for kind {kind!r} (allowed: {allowed})")
+        elif name not in got.nodes and f.default is _REQUIRED and belongs:
+            ctx.err(line, path, f"missing required {noun} {name!r}"
+                    + (f" for kind {kind!r}" if f.kinds else ""))
+        if got.values.get(name, _BAD) is _BAD:  # builders always see a well-typed value
+            got.bad |= {name} & got.nodes.keys()
+            got.values[name] = None if f.default is _REQUIRED else copy.copy(f.default)
+    return got
+
+
+def _table(fields: Mapping[str, _Field]) -> Check:
+    def check(ctx: _Ctx, node: Node, path: str) -> Any:
+        got = _read_table(ctx, node, path, fields, _line(node))
+        return _BAD if got is None else got
+    return check
+
+
+def _named(noun: str, fields: Mapping[str, _Field], dup_noun: str | None = None) -> Check:
+    """A mapping of name -> entry, each entry read against ``fields``."""
+    def check(ctx: _Ctx, node: Node, path: str) -> Any:
+        if (entries := _entries(ctx, node, path, dup_noun)) is None:
+            return _BAD
+        out: dict[str, _Got] = {}
+        for key, value in entries:
+            name, sub = key.value, _join(path, key.value)
+            if not _NAME_RE.fullmatch(name):  # still read: its fields may hold more problems
+                ctx.err(key, sub, f"invalid {noun} name {name!r} "
+                                  "(letters, digits, '_' and '-' only)")
+            if (got := _read_table(ctx, value, sub, fields, _line(key))) is not None:
+                out[name] = got
+        return out
+    return check
+
+
+def _dflt(cls: type, name: str) -> Any:
+    return next(f.default for f in dataclasses.fields(cls) if f.name == name)
+
+
+_LINE, _FAULTS, _BENCH = LineSettings(), FaultSettings(), BenchSettings()
+_SECONDS = _number(0)
+_KIND = "unknown endpoint kind {got} (expected one of: {options})"
+
+BENCH_FIELDS = {
+    "run_dir": _Field(_optional(_text), _BENCH.run_dir, "ports, captures and logs go here"),
+    "seed": _Field(_number(0, integer=True), _BENCH.seed, "seed of every random fault"),
+    "grace": _Field(_SECONDS, _BENCH.grace, "seconds from SIGTERM to SIGKILL at shutdown"),
+}
+FAULT_FIELDS = {
+    "drop": _Field(_number(0, 1), _FAULTS.drop, "probability that a byte is lost"),
+    "flip": _Field(_number(0, 1), _FAULTS.flip, "probability that a bit is inverted"),
+    "latency": _Field(_SECONDS, _FAULTS.latency, "fixed extra delay, seconds"),
+    "jitter": _Field(_SECONDS, _FAULTS.jitter, "random extra delay per burst, seconds"),
+}
+END_FIELDS = {
+    "kind": _Field(_choice(ENDPOINT_KINDS, _KIND), doc="what the end is connected to"),
+    "path": _Field(_text, doc="serial device to open", kinds=("device",)),
+    "url": _Field(_text, doc="pyserial URL to open", kinds=("url",)),
+    "port": _Field(_number(1, 65535, integer=True), doc="TCP port", kinds=("tcp-listen",)),
+    "host": _Field(_text, _dflt(EndSpec, "host"), "address to listen on", ("tcp-listen",)),
+}
+WIRE_FIELDS = {
+    "baud": _Field(_number(0, lo_open=True, integer=True), _LINE.baud, "bits per second"),
+    "bytesize": _Field(_choice(BYTESIZES), _LINE.bytesize, "data bits per character"),
+    "parity": _Field(_choice(PARITIES), _LINE.parity, "parity bit"),
+    "stopbits": _Field(_choice(STOPBITS), _LINE.stopbits, "stop bits"),
+    "pacing": _Field(_boolean, _dflt(WireSpec, "pacing"), "deliver at the line's rate"),
+    "strict_line": _Field(_boolean, _dflt(WireSpec, "strict_line"), "garble on mismatch"),
+    "medium": _Field(_boolean, _dflt(WireSpec, "medium"), "a shared bus of 2+ ends"),
+    "protocol": _Field(_known("protocols", "protocol"), _dflt(WireSpec, "protocol"), "decoder"),
+    "faults": _Field(_table(FAULT_FIELDS), None, "fault injection"),
+    "ends": _Field(_named("end", END_FIELDS), doc="end name -> endpoint"),
+}
+EMULATOR_FIELDS = {
+    "kind": _Field(_known("emulator_kinds", "emulator kind"), doc="emulator type"),
+    "port": _Field(_text, doc="the internal end it drives, as wire.end"),
+    "options": _Field(_data_map, {}, "handed to the emulator as is"),
+}
+BACKOFF_FIELDS = {
+    "initial": _Field(_number(0, lo_open=True), _dflt(ProgramSpec, "backoff_initial"), "s"),
+    "max": _Field(_number(0, lo_open=True), _dflt(ProgramSpec, "backoff_max"), "s"),
+}
+PROGRAM_FIELDS = {
+    "cmd": _Field(_command, doc="argv list, or a string split like a shell"),
+    "restart": _Field(_choice(RESTART_POLICIES), _dflt(ProgramSpec, "restart"), "policy"),
+    "backoff": _Field(_table(BACKOFF_FIELDS), None, "delays between restarts"),
+    "env": _Field(_env, [], "extra environment variables"),
+    "cwd": _Field(_optional(_text), None, "working directory, relative to the wiring file"),
+}
+TOP_FIELDS = {
+    "bench": _Field(_table(BENCH_FIELDS), None, "bench-wide settings"),
+    "wires": _Field(_named("wire", WIRE_FIELDS, dup_noun="wire"), doc="name -> wire"),
+    "emulators": _Field(_named("emulator", EMULATOR_FIELDS), {}, "name -> emulator"),
+    "programs": _Field(_named("program", PROGRAM_FIELDS), {}, "name -> program"),
+    "world": _Field(_data_map, {}, "shared world data, passed through"),
+}
+
+
+# --- Building the config objects, with the checks that span entries. ---
+
+def _values(got: _Got | None) -> dict[str, Any]:
+    return got.values if got else {}
+
+
+def _build_wires(ctx: _Ctx, gots: Mapping[str, _Got]) -> dict[str, WireSpec]:
+    wires: dict[str, WireSpec] = {}
+    listeners: list[tuple[str, int, str, int]] = []  # host, port, end ref, line
+    for name, g in gots.items():
+        ends = g["ends"] or {}
+        specs = tuple(EndSpec(name, e, end["kind"] or "", end["path"], end["url"], end["host"],
+                              end["port"], end.line) for e, end in ends.items())
+        n, path = len(specs), f"wires.{name}"
+        if g["ends"] is not None and g["medium"] and n < 2:
+            ctx.err(g.line, path, f"a shared medium needs at least 2 ends, got {n}")
+        elif g["ends"] is not None and not g["medium"] and n != 2:
+            ctx.err(g.line, path, f"a point-to-point wire needs exactly 2 ends, got {n} "
+                                  "(set 'medium: true' for a shared bus)")
+        for e in (e for e in specs if e.kind == "tcp-listen" and e.port is not None):
+            host = "127.0.0.1" if e.host == "localhost" else e.host
+            clash = [(r, ln) for h, p, r, ln in listeners  # same host, or either a wildcard
+                     if p == e.port and (h == host or {h, host} & _WILDCARD_HOSTS)]
+            if clash:
+                ctx.err(ends[e.name].nodes["port"], f"wires.{name}.ends.{e.name}.port",
+                        f"tcp-listen address {e.host}:{e.port} is already used by "
+                        f"{clash[0][0]} (line {clash[0][1]})")
+            listeners.append((host, e.port, e.ref, e.line))
+        line = LineSettings(g["baud"], g["bytesize"], g["parity"], g["stopbits"])
+        wires[name] = WireSpec(name, specs, line, g["pacing"], g["strict_line"], g["medium"],
+                               g["protocol"], FaultSettings(**_values(g["faults"])), g.line)
+    return wires
+
+
+def _find_end(ctx: _Ctx, where: Node | int, path: str, wires: Mapping[str, WireSpec],
+              wire: str, end: str, prefix: str = "") -> EndSpec | None:
+    if wire not in wires:
+        listed = ", ".join(wires) or "none"
+        ctx.err(where, path, f"{prefix}no wire named {wire!r} (wires: {listed})")
+        return None
+    found = [e for e in wires[wire].ends if e.name == end]
+    if not found:
+        names = ", ".join(e.name for e in wires[wire].ends) or "none"
+        ctx.err(where, path, f"{prefix}wire {wire!r} has no end {end!r} (ends: {names})")
+    return found[0] if found else None
+
+
+def _build_emulators(ctx: _Ctx, gots: Mapping[str, _Got],
+                     wires: Mapping[str, WireSpec]) -> dict[str, EmulatorSpec]:
+    out: dict[str, EmulatorSpec] = {}
+    users: dict[str, tuple[str, int]] = {}  # end ref -> (emulator, line)
+    for name, g in gots.items():
+        path, ref, node = f"emulators.{name}.port", g["port"], g.nodes.get("port")
+        m = _PORT_REF_RE.fullmatch(ref or "")
+        if ref is not None and m is None:
+            ctx.err(node, path, f"expected 'wire.end', got {ref!r}")
+        end = _find_end(ctx, node, path, wires, m[1], m[2]) if m else None
+        if end and end.kind != "internal":
+            ctx.err(node, path, f"end {ref} is of kind {end.kind!r}; an emulator needs an "
+                                "'internal' end")
+        elif end and ref in users:
+            ctx.err(node, path, f"end {ref} already has emulator {users[ref][0]!r} "
+                                f"(line {users[ref][1]})")
+        elif end:
+            users[ref] = (name, g.line)
+        out[name] = EmulatorSpec(name, g["kind"] or "", m[1] if m else "", m[2] if m else "",
+                                 g["options"], g.line)
+    for e in (e for w in wires.values() for e in w.ends):
+        if e.kind == "internal" and e.ref not in users:
+            ctx.err(e.line, f"wires.{e.wire}.ends.{e.name}",
+                    f"internal end has no emulator attached (add one with 'port: {e.ref}')")
+    return out
+
+
+def _check_placeholders(ctx: _Ctx, text: str, line: int, path: str,
+                        wires: Mapping[str, WireSpec]) -> None:
+    for m in _TOKEN_RE.finditer(text):
+        p = PLACEHOLDER_RE.fullmatch(m[0])
+        if p is None and m["esc"] is None:
+            ctx.err(line, path, f"unknown placeholder {m[0]!r} (expected {{ports.<wire>.<end>}}"
+                                f" or {{run_dir}}; write {{{m[0]}}} for a literal {m[0]})")
+        elif p is not None and p["wire"]:
+            prefix = f"placeholder {m[0]}: "
+            end = _find_end(ctx, line, path, wires, p["wire"], p["end"], prefix)
+            if end and end.kind != "pty":
+                ctx.err(line, path, f"{prefix}end {end.ref} is of kind {end.kind!r}; only pty "
+                                    "ends publish a path")
+
+
+def _build_programs(ctx: _Ctx, gots: Mapping[str, _Got],
+                    wires: Mapping[str, WireSpec]) -> dict[str, ProgramSpec]:
+    out: dict[str, ProgramSpec] = {}
+    for name, g in gots.items():
+        cmd, env = g["cmd"] or [], g["env"]
+        for text, line, path in [*cmd, *((v, ln, p) for _, v, ln, p in env)]:
+            _check_placeholders(ctx, text, line, path, wires)
+        backoff = _values(g["backoff"])
+        initial = backoff.get("initial", BACKOFF_FIELDS["initial"].default)
+        most = backoff.get("max", BACKOFF_FIELDS["max"].default)
+        if initial > most and not (g["backoff"] and g["backoff"].bad):
+            ctx.err(g.nodes["backoff"], f"programs.{name}.backoff",
+                    f"initial ({initial}) must not exceed max ({most})")
+        out[name] = ProgramSpec(name, tuple(a for a, _, _ in cmd), g["restart"], initial, most,
+                                {k: v for k, v, _, _ in env}, g["cwd"], g.line)
+    return out
+
+
+def _compose(ctx: _Ctx, text: str) -> Any:
+    """The document's node tree (None if empty), or ``_BAD`` after reporting a syntax error."""
+    try:
+        return yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.MarkedYAMLError as e:
+        mark = e.problem_mark or e.context_mark
+        message = ", ".join(filter(None, (e.context, e.problem)))  # "while scanning..., ..."
+        ctx.err(mark.line + 1 if mark else 1, "", f"invalid YAML: {message or e}")
+    except yaml.reader.ReaderError as e:  # a control character; position counts characters
+        code = f"#x{e.character:04x}" if isinstance(e.character, int) else repr(e.character)
+        ctx.err(text.count("\n", 0, e.position) + 1, "",
+                f"invalid YAML: unacceptable character {code}: {e.reason}")
+    except yaml.YAMLError as e:
+        ctx.err(1, "", f"invalid YAML: {e}")
+    except RecursionError:
+        ctx.err(1, "", "invalid YAML: nested too deeply")
+    return _BAD
+
+
+def parse_wiring(text: str, source: str = "wiring.yaml", *,
+                 emulator_kinds: Collection[str] | None = None,
+                 protocols: Collection[str] | None = None) -> Wiring:
+    """Validate wiring ``text``; ``source`` names it in messages. Raises WiringError."""
+    ctx = _Ctx(source, emulator_kinds, protocols)
+    root = _compose(ctx, text)
+    root = ScalarNode(_NULL, "") if root is None else root  # an empty file: empty mapping
+    top = None if root is _BAD else _read_table(ctx, root, "", TOP_FIELDS, _line(root),
+                                                "section")
+    if top is not None:
+        wires = _build_wires(ctx, top["wires"] or {})
+        wiring = Wiring(source, BenchSettings(**_values(top["bench"])), wires,
+                        _build_emulators(ctx, top["emulators"], wires),
+                        _build_programs(ctx, top["programs"], wires), top["world"])
+    if ctx.problems or top is None:
+        problems = list(dict.fromkeys(ctx.problems))  # an aliased node may report twice
+        raise WiringError(sorted(problems, key=lambda p: p.line))
+    return wiring
+
+
+def load_wiring(path: str | os.PathLike, *, emulator_kinds: Collection[str] | None = None,
+                protocols: Collection[str] | None = None) -> Wiring:
+    """Read and validate the UTF-8 wiring file at ``path``. Raises WiringError."""
+    source = os.fsdecode(path)
+    try:
+        with open(path, "rb") as f:
+            data = f.read()
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        where = data.count(b"\n", 0, e.start) + 1
+        raise WiringError([Problem(source, where, "(document)", f"not valid UTF-8 (byte "
+                                   f"0x{data[e.start]:02x} at offset {e.start})")]) from None
+    except (OSError, ValueError) as e:  # ValueError: a NUL in the path
+        reason = getattr(e, "strerror", None) or str(e)
+        raise WiringError([Problem(source, 1, "(document)", f"cannot read file: {reason}")]) \
+            from None
+    return parse_wiring(text, source, emulator_kinds=emulator_kinds, protocols=protocols)

@@ -1,0 +1,197 @@
+"""Pacing benchmark: many saturated wires through one bench process.
+
+For 8 and 64 wires at 9600 and 115200 baud, a driver process keeps every wire saturated in
+both directions (full duplex) through real ptys, while the bench paces them. Printed per
+configuration:
+
+* throughput: bytes the driver received / what the line could carry in the window (ideal);
+* added latency per byte: delivery time minus the instant the byte's last bit would have
+  arrived on a real line (median, p99), measured at the bench's write to the receiving pty;
+* bench CPU: bench process CPU seconds per wall second (1.0 = one core).
+
+Two baselines run first in the same process: ``timers``, a bare event loop firing one
+timer per character time at 9600 with no bench at all (the lateness floor this machine
+and asyncio allow), and ``baseline``, one bench wire at 9600. Latency and CPU figures are
+also printed as ratios to the one-wire baseline.
+
+    python benchmarks/pacing.py [--seconds 5] [--wires 8,64] [--bauds 9600,115200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+from array import array
+import json
+import os
+import resource
+import select
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from bench.clock import LoopClock, MonotonicClock  # noqa: E402
+from bench.config import BenchSettings, EndSpec, WireSpec, Wiring  # noqa: E402
+from bench.line import LineSettings  # noqa: E402
+from bench.panel import Panel  # noqa: E402
+
+WARMUP = 1.0
+
+
+@dataclass
+class Result:
+    wires: int
+    baud: int
+    ratio: float
+    p50_ms: float
+    p99_ms: float
+    cpu: float
+
+
+def wiring(n: int, baud: int) -> Wiring:
+    wires = {}
+    for i in range(n):
+        name = f"w{i}"
+        wires[name] = WireSpec(name, (EndSpec(name, "a", "pty"), EndSpec(name, "b", "pty")),
+                               LineSettings(baud))
+    return Wiring("<benchmark>", BenchSettings(), wires, {}, {})
+
+
+def drive(paths: list[str], seconds: float, warmup: float) -> None:
+    """Driver process: write to and read from every pty end; print bytes read per end."""
+    clock = MonotonicClock()
+    fds = [os.open(p, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK) for p in paths]
+    chunk = bytes(range(256)) * 4
+    counted = [0] * len(fds)
+    t_start = clock.now()
+    measure_from, end = t_start + warmup, t_start + warmup + seconds
+    poller = select.epoll()
+    for fd in fds:
+        poller.register(fd, select.EPOLLIN | select.EPOLLOUT)
+    index = {fd: i for i, fd in enumerate(fds)}
+    while (now := clock.now()) < end:
+        for fd, ev in poller.poll(0.05):
+            if ev & select.EPOLLIN:
+                try:
+                    n = len(os.read(fd, 65536))
+                except BlockingIOError:
+                    n = 0
+                if now >= measure_from:
+                    counted[index[fd]] += n
+            if ev & select.EPOLLOUT:
+                try:
+                    os.write(fd, chunk)
+                except BlockingIOError:
+                    pass
+    print(json.dumps({"received": counted, "window": seconds}), flush=True)
+
+
+async def measure(n: int, baud: int, seconds: float) -> Result:
+    clock = LoopClock()
+    run_dir = tempfile.mkdtemp(prefix="prabench-pacing-")
+    panel = Panel(wiring(n, baud), run_dir, clock, report=lambda _m: None)
+    await panel.start()
+    # Flat float arrays, not a list of tuples: the cyclic GC would walk a big tuple list
+    # and its pauses would show up as bench latency.
+    samples = array("d")
+    window = {"on": False}
+
+    def observe(now: float, first: float, last: float, count: int) -> None:
+        if window["on"]:
+            samples.extend((now, first, last, count))
+
+    for wire in panel.wires.values():
+        for lane in wire.lanes:
+            lane.observer = observe
+    paths = [panel.ports[f"w{i}.{end}"] for i in range(n) for end in "ab"]
+    driver = await asyncio.create_subprocess_exec(
+        sys.executable, __file__, "--drive", json.dumps(paths), "--seconds", str(seconds),
+        stdout=asyncio.subprocess.PIPE)
+    await asyncio.sleep(WARMUP)
+    window["on"] = True
+    cpu0 = _cpu()
+    t0 = clock.now()
+    out = await driver.stdout.read()
+    await driver.wait()
+    window["on"] = False
+    cpu = (_cpu() - cpu0) / (clock.now() - t0)
+    panel.stop()
+    report = json.loads(out)
+    ideal = baud / LineSettings(baud).bits_per_char * report["window"] * len(paths)
+    return Result(n, baud, sum(report["received"]) / ideal, *_latency(samples), cpu)
+
+
+async def timer_floor(seconds: float) -> Result:
+    """Lateness of bare loop timers at the 9600-baud character cadence (no bench)."""
+    loop = asyncio.get_running_loop()
+    c = LineSettings(9600).char_time
+    samples = array("d")
+    done = asyncio.Event()
+    start = loop.time() + 0.01
+    count = int(seconds / c)
+
+    def fire(i: int) -> None:
+        now = loop.time()
+        due = start + i * c
+        samples.extend((now, due, due, 1))
+        if i + 1 < count:
+            loop.call_at(start + (i + 1) * c, fire, i + 1)
+        else:
+            done.set()
+
+    cpu0 = _cpu()
+    loop.call_at(start, fire, 0)
+    await done.wait()
+    return Result(0, 9600, 1.0, *_latency(samples), (_cpu() - cpu0) / seconds)
+
+
+def _cpu() -> float:
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime + ru.ru_stime
+
+
+def _latency(samples: array) -> tuple[float, float]:
+    """Per-byte lateness: a burst of n bytes due evenly from ``first`` to ``last``."""
+    if not samples:
+        return float("nan"), float("nan")
+    arr = np.frombuffer(samples, dtype=np.float64).reshape(-1, 4)
+    counts = arr[:, 3].astype(int)
+    starts = np.repeat(arr[:, 1], counts)
+    step = np.repeat(np.where(counts > 1, (arr[:, 2] - arr[:, 1]) / np.maximum(counts - 1, 1),
+                              0.0), counts)
+    offsets = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    late = np.repeat(arr[:, 0], counts) - (starts + offsets * step)
+    return float(np.median(late) * 1e3), float(np.percentile(late, 99) * 1e3)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--seconds", type=float, default=5.0)
+    p.add_argument("--wires", default="8,64")
+    p.add_argument("--bauds", default="9600,115200")
+    p.add_argument("--drive", help=argparse.SUPPRESS)
+    args = p.parse_args()
+    if args.drive:
+        drive(json.loads(args.drive), args.seconds, WARMUP)
+        return
+    floor = asyncio.run(timer_floor(args.seconds))
+    base = asyncio.run(measure(1, 9600, args.seconds))
+    rows = [("timers", floor), ("baseline", base)]
+    for baud in (int(b) for b in args.bauds.split(",")):
+        for n in (int(w) for w in args.wires.split(",")):
+            rows.append(("", asyncio.run(measure(n, baud, args.seconds))))
+    print(f"{'':9}{'wires':>5} {'baud':>7} {'thru/ideal':>10} {'p50 ms':>8} {'p99 ms':>8} "
+          f"{'cpu':>6}   ratios to baseline (p50, p99, cpu)")
+    for label, r in rows:
+        print(f"{label:9}{r.wires:>5} {r.baud:>7} {r.ratio:>10.4f} {r.p50_ms:>8.3f} "
+              f"{r.p99_ms:>8.3f} {r.cpu:>6.3f}   {r.p50_ms / base.p50_ms:.2f}, "
+              f"{r.p99_ms / base.p99_ms:.2f}, {r.cpu / base.cpu:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,53 @@
+"""The device contract every emulator follows (the device/interface split of Lewis).
+
+A device holds behaviour and talks bytes through a :class:`Port` it is given; it never
+opens a port itself. The bench attaches it to an ``internal`` wire end, and the standalone
+runner (:mod:`emulators.standalone`) attaches the very same object to a real port, so the
+conformance path and the bench path are one code path.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any, Mapping, Protocol
+
+from bench.clock import LoopClock
+
+
+class Port(Protocol):
+    """Where a device writes its replies."""
+
+    name: str
+
+    def write(self, data: bytes) -> None: ...
+
+
+class Device(ABC):
+    """An emulated device. ``options`` come from the ``emulators:`` entry of the wiring."""
+
+    #: Option names and defaults this device accepts; unknown options are an error.
+    defaults: Mapping[str, Any] = {}
+
+    def __init__(self, options: Mapping[str, Any] | None = None, world: Any = None) -> None:
+        options = dict(options or {})
+        unknown = sorted(set(options) - set(self.defaults))
+        if unknown:
+            raise ValueError(f"{type(self).__name__}: unknown option(s) {', '.join(unknown)}"
+                             f" (expected: {', '.join(sorted(self.defaults)) or 'none'})")
+        self.options = {**self.defaults, **options}
+        self.world = world
+        self.port: Port | None = None
+        self.clock: LoopClock | None = None
+
+    def attach(self, port: Port, clock: LoopClock) -> None:
+        """Called once the bench has a line for the device; start timers here."""
+        self.port = port
+        self.clock = clock
+
+    def detach(self) -> None:
+        """The bench is shutting down: stop timers."""
+        self.port = None
+
+    @abstractmethod
+    def receive(self, data: bytes) -> None:
+        """Bytes that arrived on the device's line."""

@@ -1,0 +1,25 @@
+"""The emulator kinds a wiring may name, as an explicit table of ``module:class`` rows.
+
+Rows are imported only when a wiring uses them; an import error surfaces as is (it is never
+mistaken for "unknown kind").
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from emulators.base import Device
+
+KINDS: dict[str, str] = {
+    "echo": "emulators.echo:EchoDevice",
+}
+
+
+def device_class(kind: str) -> type[Device]:
+    try:
+        target = KINDS[kind]
+    except KeyError:
+        raise KeyError(f"unknown emulator kind {kind!r} (known: {', '.join(sorted(KINDS))})") \
+            from None
+    module, _, attr = target.partition(":")
+    return getattr(importlib.import_module(module), attr)

@@ -1,0 +1,152 @@
+"""Shared fixtures: a bench running in a background thread, and ``prabench up`` processes."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import selectors
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Iterator
+
+import pytest
+
+from bench.clock import LoopClock
+from bench.panel import Panel
+from bench.wiring import parse_wiring
+from emulators.registry import KINDS
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+class ThreadedPanel:
+    """A Panel on its own event loop thread, so tests can do blocking port I/O."""
+
+    def __init__(self, wiring_text: str, run_dir: Path) -> None:
+        self.wiring = parse_wiring(wiring_text, "test-wiring.yaml", emulator_kinds=KINDS)
+        self.run_dir = str(run_dir)
+        self.loop = asyncio.new_event_loop()
+        self.reports: list[str] = []
+        self._thread = threading.Thread(target=self.loop.run_forever, daemon=True)
+        self._thread.start()
+        self.panel: Panel = self.call(self._start)
+
+    async def _start(self) -> Panel:
+        panel = Panel(self.wiring, self.run_dir, LoopClock(), self.reports.append)
+        await panel.start()
+        return panel
+
+    def call(self, coro_fn, *args):
+        """Run ``coro_fn(*args)`` (a coroutine function or plain function) on the loop."""
+        async def wrapper():
+            result = coro_fn(*args)
+            return await result if asyncio.iscoroutine(result) else result
+        return asyncio.run_coroutine_threadsafe(wrapper(), self.loop).result(10)
+
+    def port(self, ref: str) -> str:
+        return self.panel.ports[ref]
+
+    def close(self) -> None:
+        self.call(self.panel.stop)
+        self.loop.call_soon_threadsafe(self.loop.stop)
+        self._thread.join(5)
+        self.loop.close()
+
+
+@pytest.fixture
+def bench_panel(tmp_path: Path) -> Iterator:
+    made: list[ThreadedPanel] = []
+
+    def start(wiring_text: str) -> ThreadedPanel:
+        tp = ThreadedPanel(wiring_text, tmp_path / f"run{len(made)}")
+        made.append(tp)
+        return tp
+
+    yield start
+    for tp in made:
+        tp.close()
+
+
+class BenchProcess:
+    """``prabench up`` as a real subprocess; ``wait_for`` reads its output with a timeout."""
+
+    def __init__(self, wiring: Path, run_dir: Path, *extra: str) -> None:
+        self.run_dir = run_dir
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "bench", "up", str(wiring), "--run-dir", str(run_dir),
+             *extra], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=ROOT,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        self.output: list[str] = []
+        self._partial = b""
+        self._fd = self.proc.stdout.fileno()
+        self._sel = selectors.DefaultSelector()
+        self._sel.register(self._fd, selectors.EVENT_READ)
+
+    def wait_for(self, text: str, timeout: float = 15.0) -> str:
+        """Read output lines until one contains ``text``; fail after ``timeout`` seconds."""
+        deadline = time.monotonic() + timeout
+        seen = 0
+        while True:
+            for line in self.output[seen:]:
+                if text in line:
+                    return line
+            seen = len(self.output)
+            left = deadline - time.monotonic()
+            if left <= 0 or not self._sel.select(left):
+                break
+            chunk = os.read(self._fd, 65536)  # raw reads: no hidden buffered lines
+            if not chunk:
+                break
+            *lines, self._partial = (self._partial + chunk).split(b"\n")
+            self.output.extend(line.decode() + "\n" for line in lines)
+        raise AssertionError(f"{text!r} not seen; output so far:\n{''.join(self.output)}")
+
+    def finish(self, timeout: float = 20.0) -> int:
+        rest, _ = self.proc.communicate(timeout=timeout)
+        self.output.extend((self._partial + rest).decode().splitlines(keepends=True))
+        self._partial = b""
+        return self.proc.returncode
+
+
+@pytest.fixture
+def bench_process(tmp_path: Path) -> Iterator:
+    made: list[BenchProcess] = []
+
+    def start(wiring_text: str, *extra: str) -> BenchProcess:
+        path = tmp_path / f"wiring{len(made)}.yaml"
+        path.write_text(wiring_text)
+        bp = BenchProcess(path, tmp_path / f"run{len(made)}", *extra)
+        made.append(bp)
+        return bp
+
+    yield start
+    for bp in made:
+        if bp.proc.poll() is None:
+            bp.proc.terminate()
+            try:
+                bp.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                bp.proc.kill()
+        bp.proc.stdout.close()
+
+
+@pytest.fixture
+def socat_pair(tmp_path):
+    """Two linked ptys made by socat, as a stand-in for a real serial device."""
+    if shutil.which("socat") is None:
+        pytest.fail("socat is required (installed by .ci/run)")
+    dev, far = tmp_path / "dev", tmp_path / "far"
+    proc = subprocess.Popen(["socat", f"pty,raw,echo=0,link={dev}",
+                             f"pty,raw,echo=0,link={far}"], stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 5
+    while not (dev.exists() and far.exists()):
+        assert time.monotonic() < deadline, "socat did not create its ptys"
+        assert proc.poll() is None
+        time.sleep(0.02)  # polling for socat's links: there is no event to wait on
+    yield str(dev), str(far)
+    proc.terminate()
+    proc.wait(5)

@@ -1,0 +1,123 @@
+"""Pacing and faults of one lane, in pure time (no clock, no ports)."""
+
+import pytest
+
+from bench.config import FaultSettings
+from bench.lane import Lane
+
+pytestmark = pytest.mark.timeout(60)
+
+C9600 = 10 / 9600  # 8N1 character time at 9600 baud
+
+
+def drain(lane: Lane, until: float = 1e9) -> list[tuple[float, bytes]]:
+    """Serve the lane at each due time, as the scheduler would, up to ``until``."""
+    out = []
+    while (due := lane.next_due()) is not None and due <= until:
+        data = lane.take_due(due)
+        out.append((due, data))
+    return out
+
+
+def test_bytes_are_due_one_character_time_apart():
+    lane = Lane("a", "b", C9600)
+    lane.accept(1.0, b"abc")
+    assert drain(lane) == [(1.0 + C9600, b"a"), (1.0 + 2 * C9600, b"b"),
+                           (1.0 + 3 * C9600, b"c")]
+
+
+def test_a_late_service_delivers_everything_due_at_once():
+    lane = Lane("a", "b", C9600)
+    lane.accept(0.0, b"hello")
+    assert lane.take_due(3.5 * C9600) == b"hel"
+    assert lane.pending == 2
+    assert lane.take_due(10.0) == b"lo"
+    assert lane.next_due() is None
+
+
+def test_a_burst_waits_for_the_line_to_be_free():
+    lane = Lane("a", "b", C9600)
+    lane.accept(0.0, b"xx")
+    lane.accept(C9600 / 2, b"y")  # arrives while the line is busy
+    times = [t for t, _ in drain(lane)]
+    assert times == pytest.approx([C9600, 2 * C9600, 3 * C9600])
+
+
+def test_4096_bytes_take_4_2667_s_at_9600_8n1():
+    lane = Lane("a", "b", C9600)
+    lane.accept(0.0, bytes(4096))
+    assert lane.take_due(4.26) == bytes(4089)
+    assert lane.take_due(4.2666) == bytes(6)
+    assert lane.take_due(4096 * 10 / 9600) == bytes(1)
+    assert lane.next_due() is None
+
+
+def test_pacing_off_delivers_at_arrival():
+    lane = Lane("a", "b", 0.0)
+    lane.accept(2.0, b"abc")
+    assert lane.next_due() == 2.0
+    assert lane.take_due(2.0) == b"abc"
+
+
+def test_latency_shifts_delivery_not_the_line():
+    lane = Lane("a", "b", C9600, faults=FaultSettings(latency=0.5))
+    lane.accept(0.0, b"a")
+    assert lane.next_due() == pytest.approx(0.5 + C9600)
+
+
+def test_jitter_never_reorders_bytes():
+    lane = Lane("a", "b", C9600, seed=3, faults=FaultSettings(jitter=0.05))
+    for i in range(200):
+        lane.accept(i * C9600 / 3, bytes([i]))
+    got = drain(lane)
+    times = [t for t, _ in got]
+    assert times == sorted(times)
+    assert b"".join(d for _, d in got) == bytes(range(200))
+
+
+def test_drop_rate_one_percent_over_100_kb_within_0_3_percent():
+    lane = Lane("a", "b", 0.0, seed=7, faults=FaultSettings(drop=0.01))
+    sent = bytes(i % 251 for i in range(100_000))
+    for i in range(0, len(sent), 1000):
+        lane.accept(0.0, sent[i:i + 1000])
+    got = lane.take_due(0.0)
+    rate = 1 - len(got) / len(sent)
+    assert 0.007 <= rate <= 0.013
+    assert lane.stats.dropped == len(sent) - len(got)
+
+
+def _faulted_output(seed: int, burst: int) -> bytes:
+    lane = Lane("a", "b", 0.0, seed=seed, faults=FaultSettings(drop=0.05, flip=0.01))
+    data = bytes(range(256)) * 40
+    out = bytearray()
+    for i in range(0, len(data), burst):
+        lane.accept(0.0, data[i:i + burst])
+        out += lane.take_due(0.0)
+    return bytes(out)
+
+
+def test_same_seed_same_faults_whatever_the_bursts():
+    a = _faulted_output(seed=11, burst=1)
+    b = _faulted_output(seed=11, burst=333)
+    c = _faulted_output(seed=12, burst=1)
+    assert a == b
+    assert a != c
+    assert len(a) < 10240  # some bytes were dropped
+
+
+def test_flip_inverts_only_data_bits():
+    lane = Lane("a", "b", 0.0, seed=1, faults=FaultSettings(flip=0.5), data_bits=7)
+    lane.accept(0.0, bytes(1000))
+    got = lane.take_due(0.0)
+    assert max(got) <= 0x7F
+    assert lane.stats.flipped_bits == sum(bin(b).count("1") for b in got)
+
+
+def test_unplugged_lane_loses_bytes_in_and_out():
+    lane = Lane("a", "b", C9600)
+    lane.accept(0.0, b"abcd")
+    lane.cut_until = 2 * C9600 + 1e-6  # cut while "ab" are still on the line... until c
+    lane.accept(0.001, b"zz")  # arrives while cut: lost
+    out = drain(lane)
+    assert b"".join(d for _, d in out) == b"cd"
+    assert lane.stats.lost_unplugged == 4

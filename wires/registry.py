@@ -1,0 +1,43 @@
+"""The protocols a wire may be decoded as: an explicit table, one row per codec module.
+
+Adding a protocol means adding its row here (nothing registers itself on import), so the
+table is the complete list the sniffer and the wiring checks can offer.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from wires import raw
+from wires.base import Decoder
+
+
+@dataclass(frozen=True, slots=True)
+class ProtocolInfo:
+    """One codec: how to make its decoder and how to describe its frames."""
+
+    name: str
+    description: str
+    decoder: Callable[[], Decoder[Any]]
+    annotate: Callable[[Any], str]
+
+
+PROTOCOLS: dict[str, ProtocolInfo] = {
+    "raw": ProtocolInfo(
+        name="raw",
+        description="no known protocol: one chunk per burst, shown as hex and ASCII",
+        decoder=raw.RawDecoder,
+        annotate=raw.annotate,
+    ),
+}
+
+
+def get(name: str) -> ProtocolInfo:
+    """The row for ``name``; ``KeyError`` naming the known protocols otherwise."""
+    try:
+        return PROTOCOLS[name]
+    except KeyError:
+        raise KeyError(f"unknown protocol {name!r} (known: {', '.join(sorted(PROTOCOLS))})") \
+            from None
