@@ -9,6 +9,7 @@ import os
 import sys
 
 from bench.clock import MonotonicClock
+from bench.config import Wiring
 from bench.control import FAULT_FIELDS, request
 from bench.errors import BenchError
 from bench.runner import read_state, run_bench
@@ -25,10 +26,20 @@ def _load(path: str):
     return load_wiring(path, emulator_kinds=EMULATOR_KINDS, protocols=PROTOCOLS)
 
 
+def choose_run_dir(given: str | None, wiring: Wiring) -> str:
+    """--run-dir (relative to the working directory), else ``bench.run_dir`` (relative to
+    the wiring file), else ``./run``."""
+    if given:
+        return given
+    if wiring.bench.run_dir:
+        return os.path.join(os.path.dirname(os.path.abspath(wiring.source)),
+                            wiring.bench.run_dir)
+    return DEFAULT_RUN_DIR
+
+
 def cmd_up(args: argparse.Namespace) -> int:
     wiring = _load(args.wiring)
-    run_dir = args.run_dir or wiring.bench.run_dir or DEFAULT_RUN_DIR
-    return asyncio.run(run_bench(wiring, run_dir, args.duration))
+    return asyncio.run(run_bench(wiring, choose_run_dir(args.run_dir, wiring), args.duration))
 
 
 def cmd_check(args: argparse.Namespace) -> int:

@@ -13,6 +13,7 @@ A failed request answers ``{"ok": false, "error": "..."}``.
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import json
 import os
 import socket
@@ -22,11 +23,17 @@ from bench.errors import BenchError, ControlError
 from bench.panel import Panel
 
 SOCKET_NAME = "control.sock"
+MAX_SOCKET_PATH = 107  # sun_path holds 108 bytes with the terminating NUL (unix(7))
 FAULT_FIELDS = ("drop", "flip", "latency", "jitter")
 
 
 def socket_path(run_dir: str) -> str:
-    return os.path.join(run_dir, SOCKET_NAME)
+    path = os.path.join(os.path.abspath(run_dir), SOCKET_NAME)
+    if len(os.fsencode(path)) > MAX_SOCKET_PATH:
+        raise ControlError(f"run directory path too long for a Unix socket ({path}: "
+                           f"{len(os.fsencode(path))} > {MAX_SOCKET_PATH} bytes); "
+                           "choose a shorter --run-dir")
+    return path
 
 
 def handle(panel: Panel, request: dict[str, Any],
@@ -43,7 +50,7 @@ def handle(panel: Panel, request: dict[str, Any],
         faults = panel.set_faults(str(request.get("wire")), **changes)
         if request.get("unplug") is not None:
             panel.unplug(str(request["wire"]), float(request["unplug"]))
-        return {"ok": True, "faults": {k: getattr(faults, k) for k in FAULT_FIELDS}}
+        return {"ok": True, "faults": dataclasses.asdict(faults)}
     if op == "unplug":
         panel.unplug(str(request.get("wire")), float(request.get("seconds", 0)))
         return {"ok": True}

@@ -39,9 +39,6 @@ class LaneStats:
     flipped_bits: int = 0
     lost_unplugged: int = 0
 
-    def as_dict(self) -> dict[str, int]:
-        return {k: getattr(self, k) for k in self.__slots__}
-
 
 @dataclass(slots=True)
 class _Span:

@@ -18,10 +18,13 @@ from typing import TextIO
 from bench.clock import LoopClock
 from bench.config import Wiring
 from bench.control import ControlServer
+from bench.errors import BenchError
 from bench.panel import Panel
 from bench.supervisor import Supervisor
 
+
 STATE_FILE = "bench.json"
+
 
 def ports_table(panel: Panel) -> list[str]:
     rows = [("END", "KIND", "PUBLISHED")]
@@ -33,6 +36,7 @@ def ports_table(panel: Panel) -> list[str]:
     widths = [max(len(r[i]) for r in rows) for i in range(2)]
     return [f"{r[0]:<{widths[0]}}  {r[1]:<{widths[1]}}  {r[2]}" for r in rows]
 
+
 async def run_bench(wiring: Wiring, run_dir: str, duration: float | None = None,
                     out: TextIO = sys.stdout) -> int:
     clock = LoopClock()
@@ -43,9 +47,10 @@ async def run_bench(wiring: Wiring, run_dir: str, duration: float | None = None,
         out.flush()
 
     run_dir = os.path.abspath(run_dir)
+    refuse_if_running(run_dir)
     panel = Panel(wiring, run_dir, clock, report)
     await panel.start()
-    control = ControlServer(panel)
+    control: ControlServer | None = None
     supervisor: Supervisor | None = None
     state_path = os.path.join(run_dir, STATE_FILE)
     stop = asyncio.Event()
@@ -53,6 +58,7 @@ async def run_bench(wiring: Wiring, run_dir: str, duration: float | None = None,
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
     try:
+        control = ControlServer(panel)
         await control.start()
         with open(state_path, "w", encoding="utf-8") as f:
             json.dump({"pid": os.getpid(), "wiring": os.path.abspath(wiring.source),
@@ -76,12 +82,29 @@ async def run_bench(wiring: Wiring, run_dir: str, duration: float | None = None,
             loop.remove_signal_handler(sig)
         if supervisor is not None:
             await supervisor.stop()
-        await control.stop()
+        if control is not None:
+            await control.stop()
         panel.stop()
         if os.path.exists(state_path):
             os.unlink(state_path)
     report("bench down")
     return 0
+
+
+def refuse_if_running(run_dir: str) -> None:
+    """Two benches in one run directory would steal each other's links and socket."""
+    try:
+        pid = int(read_state(run_dir)["pid"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return  # no state file (or a broken one): nothing is running there
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return  # stale state file from a bench that was killed
+    except PermissionError:
+        pass
+    raise BenchError(f"a bench is already running in {run_dir} (pid {pid})")
+
 
 def read_state(run_dir: str) -> dict:
     with open(os.path.join(run_dir, STATE_FILE), encoding="utf-8") as f:

@@ -66,18 +66,18 @@ class Scheduler:
         self._timer_at = float("inf")
         now = self._clock.now()
         self._last_fire = now
-        heap = self._heap
+        heap, due_now = self._heap, []
         while heap and heap[0][0] <= now:
             due, _, item = heapq.heappop(heap)
-            key = id(item)
-            if self._armed.get(key) != due:
-                continue  # stale entry
-            del self._armed[key]
+            if self._armed.get(id(item)) == due:  # else a stale entry
+                del self._armed[id(item)]
+                due_now.append(item)
+        # Serve only what was due when the timer fired: an item made due by serving another
+        # (an in-process echo on an unpaced wire) waits for the next loop turn, so two
+        # such devices can never monopolise the loop.
+        for item in due_now:
             item.serve(now)
-            nxt = item.next_due()
-            if nxt is not None:
-                self._armed[key] = nxt
-                heapq.heappush(heap, (nxt, next(self._seq), item))
+            self.kick(item)
         self._arm()
 
     def cancel_all(self) -> None:

@@ -17,7 +17,7 @@ garbled as the receiving UART would sample it (:func:`bench.uart.garble`).
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 from bench.config import FaultSettings, WireSpec
 from bench.endpoints import Endpoint
@@ -142,10 +142,10 @@ class Wire:
             "line": str(self.spec.line_settings),
             "pacing": self.spec.pacing,
             "strict_line": self.spec.strict_line,
-            "faults": {k: getattr(self.faults, k) for k in self.faults.__slots__},
-            "lanes": {f"{l.src}>{l.dst}": l.stats.as_dict() for l in self.lanes},
+            "faults": asdict(self.faults),
+            "lanes": {f"{ln.src}>{ln.dst}": asdict(ln.stats) for ln in self.lanes},
             "ends": {name: {"published": ep.published, "kind": ep.kind,
                             "line_mismatch_bursts": self.mismatch_bursts[name],
-                            **ep.stats.as_dict()}
+                            **asdict(ep.stats)}
                      for name, ep in self.endpoints.items()},
         }

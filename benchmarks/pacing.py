@@ -26,7 +26,6 @@ import json
 import os
 import resource
 import select
-import subprocess
 import sys
 import tempfile
 from dataclasses import dataclass

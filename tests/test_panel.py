@@ -206,9 +206,10 @@ def test_capture_records_every_burst(bench_panel):
         b.write(b"ok")
         assert read_exactly(a, 2) == b"ok"
     tp.call(tp.panel.stop)  # flush and close the capture
-    lines = [json.loads(l) for l in open(os.path.join(tp.run_dir, "capture", "link.jsonl"))]
+    with open(os.path.join(tp.run_dir, "capture", "link.jsonl")) as f:
+        lines = [json.loads(line) for line in f]
     assert lines[0]["wire"] == "link" and lines[0]["line"] == "9600 8N1"
-    assert [(l["from"], l["hex"]) for l in lines[1:]] == [("a", "0102"), ("b", "6f6b")]
+    assert [(r["from"], r["hex"]) for r in lines[1:]] == [("a", "0102"), ("b", "6f6b")]
     assert lines[1]["t"] <= lines[2]["t"]
 
 
@@ -230,7 +231,9 @@ wires:
         with serial.Serial(tp.port("link.a")) as a, serial.Serial(tp.port("link.b")) as b:
             for i in range(0, len(payload), 512):  # bursts of whatever size: same faults
                 a.write(payload[i:i + 512])
-            stats = lambda: tp.call(handle, tp.panel, {"op": "status"})["wires"]["link"]
+            def stats():
+                return tp.call(handle, tp.panel, {"op": "status"})["wires"]["link"]
+
             deadline = time.monotonic() + 10
             while stats()["lanes"]["a>b"]["bytes_in"] < len(payload):
                 assert time.monotonic() < deadline
@@ -287,3 +290,42 @@ def test_mismatch_without_strict_line_is_counted_not_garbled(bench_panel):
         assert read_exactly(b, 1) == b"\x00"
     status = tp.call(handle, tp.panel, {"op": "status"})["wires"]["link"]["ends"]
     assert status["a"]["line_mismatch_bursts"] >= 1
+
+
+def test_two_unpaced_echoes_cannot_starve_the_loop(bench_panel):
+    tp = bench_panel("""
+wires:
+  bus:
+    medium: true
+    pacing: off
+    ends:
+      e1: {kind: internal}
+      e2: {kind: internal}
+      user: {kind: pty}
+emulators:
+  one: {kind: echo, port: bus.e1}
+  two: {kind: echo, port: bus.e2}
+""")
+    with serial.Serial(tp.port("bus.user")) as u:
+        u.write(b"x")  # the two echoes now bounce it between them forever
+        assert read_exactly(u, 1) == b"x"
+        for _ in range(3):  # the loop still answers the control socket
+            lanes = tp.call(handle, tp.panel, {"op": "status"})["wires"]["bus"]["lanes"]
+        assert lanes["e1>e2"]["bytes_out"] > 1
+
+
+def test_bad_emulator_option_names_the_wiring_line(tmp_path):
+    from bench.errors import BenchError
+    from tests.conftest import ThreadedPanel
+
+    with pytest.raises(BenchError, match=r"test-wiring.yaml:8: emulators.echo: EchoDevice: "
+                                         r"unknown option\(s\) loud \(expected: upper\)"):
+        ThreadedPanel("""
+wires:
+  console:
+    ends:
+      emu: {kind: internal}
+      user: {kind: pty}
+emulators:
+  echo: {kind: echo, port: console.emu, options: {loud: 1}}
+""", tmp_path / "run")

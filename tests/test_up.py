@@ -103,14 +103,14 @@ programs:
 
 
 def test_on_failure_restarts_with_backoff(bench_process, tmp_path):
-    bp = bench_process(f"""
+    bp = bench_process("""
 wires:
-  w: {{ends: {{a: {{kind: pty}}, b: {{kind: pty}}}}}}
+  w: {ends: {a: {kind: pty}, b: {kind: pty}}}
 programs:
   flaky:
     cmd: [python, -c, "import sys; sys.exit(3)"]
     restart: on-failure
-    backoff: {{initial: 0.1, max: 0.4}}
+    backoff: {initial: 0.1, max: 0.4}
 """)
     bp.wait_for("program flaky: exited with status 3; restarting in 0.1 s")
     bp.wait_for("restarting in 0.2 s")
@@ -186,3 +186,53 @@ def test_standalone_emulator_on_a_real_port(socat_pair):
     finally:
         proc.terminate()
         proc.wait(10)
+
+
+def test_sniff_follows_a_live_capture_and_ends_with_the_bench(bench_process):
+    bp = bench_process("""
+wires:
+  link:
+    pacing: off
+    ends: {a: {kind: pty}, b: {kind: pty}}
+""")
+    bp.wait_for("bench up")
+    sniff = subprocess.Popen([sys.executable, "-m", "bench", "sniff", "link", str(bp.run_dir)],
+                             stdout=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        assert sniff.stdout.readline().startswith("# wire link")
+        import serial
+        with serial.Serial(str(bp.run_dir / "ports" / "link.a")) as a:
+            a.write(b"live")
+            assert sniff.stdout.readline().endswith("a >          6c 69 76 65" + " " * 38
+                                                    + "|live|\n")
+        bp.proc.terminate()
+        assert bp.finish() == 0
+        assert sniff.wait(10) == 0  # the follower stops once the bench is gone
+    finally:
+        sniff.kill()
+        sniff.stdout.close()
+
+
+def test_an_endpoint_that_cannot_open_stops_the_bench_cleanly(bench_process):
+    bp = bench_process("""
+wires:
+  hw:
+    ends:
+      prog: {kind: pty}
+      dev: {kind: device, path: /dev/does-not-exist}
+""")
+    assert bp.finish() == 1
+    assert "prabench: hw.dev: cannot open /dev/does-not-exist" in "".join(bp.output)
+    assert os.listdir(bp.run_dir / "ports") == []
+
+
+def test_a_second_bench_in_the_same_run_dir_is_refused(bench_process):
+    wiring = "wires:\n  w: {ends: {a: {kind: pty}, b: {kind: pty}}}\n"
+    first = bench_process(wiring)
+    first.wait_for("bench up")
+    result = prabench("up", "--run-dir", str(first.run_dir), "--for", "1",
+                      str(first.run_dir.parent / "wiring0.yaml"))
+    assert result.returncode == 1
+    assert f"a bench is already running in {first.run_dir} (pid {first.proc.pid})" \
+        in result.stderr
+    assert os.path.islink(first.run_dir / "ports" / "w.a")  # the first is untouched

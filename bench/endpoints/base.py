@@ -29,9 +29,6 @@ class EndpointStats:
     overruns: int = 0
     lost_disconnected: int = 0
 
-    def as_dict(self) -> dict[str, int]:
-        return {k: getattr(self, k) for k in self.__slots__}
-
 
 @dataclass
 class EndpointContext:
