@@ -1,5 +1,7 @@
 # The default bench (`make run`). It grows as emulators land.
 #
+#   base:    the Pioneer 3-DX emulator (ARCOS SIP); point an ARCOS client or the kinematic
+#            MCU at run/ports/base.mcu (9600 8N1), e.g. ARIA's -rp run/ports/base.mcu
 #   console: an in-process echo emulator; talk to it on run/ports/console.user, e.g.
 #            python -m serial.tools.miniterm run/ports/console.user 9600
 #   loop:    a supervised echo program on end a; end b is yours (run/ports/loop.b).
@@ -8,6 +10,12 @@ bench:
   grace: 3.0
 
 wires:
+  base:
+    baud: 9600
+    protocol: arcos
+    ends:
+      robot: {kind: internal}
+      mcu: {kind: pty}
   console:
     baud: 9600
     ends:
@@ -20,6 +28,10 @@ wires:
       b: {kind: pty}
 
 emulators:
+  pioneer:
+    kind: pioneer_sip
+    port: base.robot
+    options: {subclass: p3dx-sh}
   echo:
     kind: echo
     port: console.emu
@@ -31,4 +43,12 @@ programs:
     restart: on-failure
     backoff: {initial: 0.5, max: 10}
 
-world: {}
+# The shared world: a 10 x 10 m room with a table-sized obstacle, one person walking.
+world:
+  room: {width: 10000, height: 10000}
+  obstacles:
+    - [[1500, -400], [2300, -400], [2300, 400], [1500, 400]]
+  people:
+    - {name: visitor, waypoints: [[-3000, 3000], [3000, 3000]], speed: 800, loop: true}
+  robots:
+    robot: {body: p3dx, pose: [0, 0, 0]}

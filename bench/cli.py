@@ -12,10 +12,12 @@ from bench.clock import MonotonicClock
 from bench.config import Wiring
 from bench.control import FAULT_FIELDS, request
 from bench.errors import BenchError
+from bench.panel import build_world
 from bench.runner import read_state, run_bench
 from bench.sniff import capture_path, follow_lines, render
 from bench.wiring import WiringError, load_wiring
 from emulators.registry import KINDS as EMULATOR_KINDS
+from emulators.world import WorldError
 from wires.registry import PROTOCOLS
 
 DEFAULT_WIRING = "wiring.yaml"
@@ -44,6 +46,7 @@ def cmd_up(args: argparse.Namespace) -> int:
 
 def cmd_check(args: argparse.Namespace) -> int:
     wiring = _load(args.wiring)
+    build_world(wiring)
     print(f"{args.wiring}: ok: {len(wiring.wires)} wire(s), {len(wiring.emulators)} "
           f"emulator(s), {len(wiring.programs)} program(s)")
     return 0
@@ -132,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except WiringError as e:
+    except (WiringError, WorldError) as e:
         print(e, file=sys.stderr)
         return 2
     except BenchError as e:

@@ -111,3 +111,4 @@ class Wiring:
     emulators: Mapping[str, EmulatorSpec]
     programs: Mapping[str, ProgramSpec]
     world: Mapping[str, Any] = field(default_factory=dict)
+    world_lines: Mapping[str, int] = field(default_factory=dict)  # "world.walls[0]" -> line

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import zlib
 from typing import Any, Callable
 
 from bench.clock import LoopClock
@@ -17,9 +18,21 @@ from bench.config import FaultSettings, Wiring
 from bench.endpoints import KINDS, Endpoint, EndpointContext
 from bench.errors import BenchError, ControlError
 from bench.scheduler import Scheduler
+from bench.simulation import Simulation
 from bench.tap import Capture
 from bench.wire import Wire
 from emulators.registry import device_class
+from emulators.world import World
+
+
+def build_world(wiring: Wiring) -> World:
+    """The shared world of a wiring (its ``world:`` section; the default room if empty)."""
+    return World.from_config(wiring.world, wiring.source, wiring.world_lines)
+
+
+def device_seed(bench_seed: int, name: str) -> int:
+    """Each emulator's own stable seed, derived from the bench seed and its name."""
+    return (bench_seed << 32) ^ zlib.crc32(name.encode())
 
 
 class Panel:
@@ -31,6 +44,7 @@ class Panel:
         self.report = report
         self.world = world
         self.scheduler = Scheduler(clock)
+        self.simulation: Simulation | None = None
         self.wires: dict[str, Wire] = {}
         self.devices: dict[str, Any] = {}
         self._opened: list[Endpoint] = []
@@ -45,19 +59,30 @@ class Panel:
     async def start(self) -> None:
         for sub in ("ports", "capture", "logs"):
             os.makedirs(os.path.join(self.run_dir, sub), exist_ok=True)
+        if self.world is None:
+            self.world = build_world(self.wiring)
         for emu in self.wiring.emulators.values():
             try:
                 cls = device_class(emu.kind)
-                self.devices[f"{emu.wire}.{emu.end}"] = cls(emu.options, self.world)
-            except (KeyError, ValueError) as e:
+                device = cls(emu.options, self.world,
+                             device_seed(self.wiring.bench.seed, emu.name))
+            except (KeyError, ValueError, TypeError) as e:
                 raise BenchError(f"{self.wiring.source}:{emu.line}: emulators.{emu.name}: "
-                                 f"{e.args[0]}") from e
+                                 f"{e.args[0] if e.args else e}") from e
+            self.devices[f"{emu.wire}.{emu.end}"] = device
+        ticking = [d for d in self.devices.values() if hasattr(d, "tick")]
+        if ticking:
+            self.simulation = Simulation(self.world, self.clock, self.world.dt)
+            for device in ticking:
+                self.simulation.add(device)
         try:
             for spec in self.wiring.wires.values():
                 await self._start_wire(spec)
         except BaseException:
             self.stop()
             raise
+        if self.simulation is not None:
+            self.simulation.start()
 
     async def _start_wire(self, spec) -> None:
         endpoints: dict[str, Endpoint] = {}
@@ -114,6 +139,8 @@ class Panel:
         return {name: w.status() for name, w in self.wires.items()}
 
     def stop(self) -> None:
+        if self.simulation is not None:
+            self.simulation.stop()
         self.scheduler.cancel_all()
         while self._opened:
             ep = self._opened.pop()

@@ -30,6 +30,7 @@ from bench.config import (ENDPOINT_KINDS, RESTART_POLICIES, BenchSettings, Emula
                           EndSpec, FaultSettings, ProgramSpec, WireSpec, Wiring)
 from bench.errors import BenchError
 from bench.line import BYTESIZES, PARITIES, STOPBITS, LineSettings
+from emulators.world import yaml_lines
 
 
 @dataclass(frozen=True)
@@ -577,7 +578,9 @@ def parse_wiring(text: str, source: str = "wiring.yaml", *,
         wires = _build_wires(ctx, top["wires"] or {})
         wiring = Wiring(source, BenchSettings(**_values(top["bench"])), wires,
                         _build_emulators(ctx, top["emulators"], wires),
-                        _build_programs(ctx, top["programs"], wires), top["world"])
+                        _build_programs(ctx, top["programs"], wires), top["world"],
+                        yaml_lines(top.nodes["world"], "world") if "world" in top.nodes
+                        else {})
     if ctx.problems or top is None:
         problems = list(dict.fromkeys(ctx.problems))  # an aliased node may report twice
         raise WiringError(sorted(problems, key=lambda p: p.line))

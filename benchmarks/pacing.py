@@ -24,7 +24,6 @@ import asyncio
 from array import array
 import json
 import os
-import resource
 import select
 import sys
 import tempfile
@@ -32,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from common import cpu_seconds, timer_lateness  # noqa: E402  (puts the project on sys.path)
 
 from bench.clock import LoopClock, MonotonicClock  # noqa: E402
 from bench.config import BenchSettings, EndSpec, WireSpec, Wiring  # noqa: E402
@@ -113,12 +112,12 @@ async def measure(n: int, baud: int, seconds: float) -> Result:
         stdout=asyncio.subprocess.PIPE)
     await asyncio.sleep(WARMUP)
     window["on"] = True
-    cpu0 = _cpu()
+    cpu0 = cpu_seconds()
     t0 = clock.now()
     out = await driver.stdout.read()
     await driver.wait()
     window["on"] = False
-    cpu = (_cpu() - cpu0) / (clock.now() - t0)
+    cpu = (cpu_seconds() - cpu0) / (clock.now() - t0)
     panel.stop()
     report = json.loads(out)
     ideal = baud / LineSettings(baud).bits_per_char * report["window"] * len(paths)
@@ -127,31 +126,9 @@ async def measure(n: int, baud: int, seconds: float) -> Result:
 
 async def timer_floor(seconds: float) -> Result:
     """Lateness of bare loop timers at the 9600-baud character cadence (no bench)."""
-    loop = asyncio.get_running_loop()
-    c = LineSettings(9600).char_time
-    samples = array("d")
-    done = asyncio.Event()
-    start = loop.time() + 0.01
-    count = int(seconds / c)
-
-    def fire(i: int) -> None:
-        now = loop.time()
-        due = start + i * c
-        samples.extend((now, due, due, 1))
-        if i + 1 < count:
-            loop.call_at(start + (i + 1) * c, fire, i + 1)
-        else:
-            done.set()
-
-    cpu0 = _cpu()
-    loop.call_at(start, fire, 0)
-    await done.wait()
-    return Result(0, 9600, 1.0, *_latency(samples), (_cpu() - cpu0) / seconds)
-
-
-def _cpu() -> float:
-    ru = resource.getrusage(resource.RUSAGE_SELF)
-    return ru.ru_utime + ru.ru_stime
+    late, cpu = await timer_lateness(LineSettings(9600).char_time, seconds)
+    return Result(0, 9600, 1.0, float(np.median(late) * 1e3),
+                  float(np.percentile(late, 99) * 1e3), cpu)
 
 
 def _latency(samples: array) -> tuple[float, float]:

@@ -23,12 +23,15 @@ class Port(Protocol):
 
 
 class Device(ABC):
-    """An emulated device. ``options`` come from the ``emulators:`` entry of the wiring."""
+    """An emulated device. ``options`` come from the ``emulators:`` entry of the wiring;
+    ``world`` is the bench's shared world model; ``seed`` seeds the device's randomness.
+    A device with a ``tick(dt)`` method is stepped by the bench's simulation loop."""
 
     #: Option names and defaults this device accepts; unknown options are an error.
     defaults: Mapping[str, Any] = {}
 
-    def __init__(self, options: Mapping[str, Any] | None = None, world: Any = None) -> None:
+    def __init__(self, options: Mapping[str, Any] | None = None, world: Any = None,
+                 seed: int = 0) -> None:
         options = dict(options or {})
         unknown = sorted(set(options) - set(self.defaults))
         if unknown:
@@ -36,6 +39,7 @@ class Device(ABC):
                              f" (expected: {', '.join(sorted(self.defaults)) or 'none'})")
         self.options = {**self.defaults, **options}
         self.world = world
+        self.seed = seed  # for the device's own random streams (sensor noise)
         self.port: Port | None = None
         self.clock: LoopClock | None = None
 

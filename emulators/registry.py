@@ -12,6 +12,7 @@ from emulators.base import Device
 
 KINDS: dict[str, str] = {
     "echo": "emulators.echo:EchoDevice",
+    "pioneer_sip": "emulators.pioneer_sip:PioneerDevice",
 }
 
 

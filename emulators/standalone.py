@@ -1,7 +1,8 @@
 """Run one emulator on one real port, outside a bench: ``python -m emulators.<kind> --port``.
 
 The emulator is attached exactly as inside the bench: a one-wire panel whose ends are the
-emulator (``internal``) and the port (``device`` for a path, ``url`` for a pyserial URL),
+emulator (``internal``) and the port (``device`` for a path, ``url`` for a pyserial URL,
+``tcp-listen`` for ``--tcp``, unpaced, as MobileSim serves TCP),
 so conformance tests against a real client exercise the bench's own code path, pacing and
 capture included.
 """
@@ -22,12 +23,19 @@ from bench.config import BenchSettings, EmulatorSpec, EndSpec, WireSpec, Wiring
 from bench.errors import BenchError
 from bench.line import LineSettings
 from bench.panel import Panel
+from emulators.world import World, load_world_file
 
 
 def parse_args(kind: str, argv: list[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog=f"python -m emulators.{kind}",
                                 description=f"Run the {kind} emulator on one serial port.")
-    p.add_argument("--port", required=True, help="serial device path or pyserial URL")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--port", help="serial device path or pyserial URL")
+    where.add_argument("--tcp", type=int, metavar="PORT",
+                       help="listen on 127.0.0.1:PORT instead (one client; no pacing)")
+    p.add_argument("--count", type=int, default=1,
+                   help="with --tcp: this many emulators on PORT, PORT+1, … (one world)")
+    p.add_argument("--world", help="world file (default: the documented default world)")
     p.add_argument("--baud", type=int, default=9600)
     p.add_argument("--line", default="8N1", help="bytesize, parity, stop bits (e.g. 8N1)")
     p.add_argument("--no-pacing", action="store_true", help="deliver without UART pacing")
@@ -39,6 +47,7 @@ def parse_args(kind: str, argv: list[str] | None) -> argparse.Namespace:
 
 
 def one_wire(kind: str, args: argparse.Namespace) -> Wiring:
+    """A wiring with one wire per emulator: ``internal`` end + the port (or TCP) end."""
     options: dict[str, Any] = {}
     for item in args.option:
         key, sep, value = item.partition("=")
@@ -48,26 +57,45 @@ def one_wire(kind: str, args: argparse.Namespace) -> Wiring:
     stop = args.line[2:]
     line = LineSettings(args.baud, int(args.line[0]), args.line[1].upper(),
                         float(stop) if stop == "1.5" else int(stop))
-    port_kind = "url" if "://" in args.port else "device"
-    port_end = EndSpec("line", "port", port_kind,
-                       path=args.port if port_kind == "device" else None,
-                       url=args.port if port_kind == "url" else None)
-    wire = WireSpec("line", (EndSpec("line", "emulator", "internal"), port_end), line,
-                    pacing=not args.no_pacing)
-    emu = EmulatorSpec(kind, kind, "line", "emulator", options)
-    return Wiring(f"<{kind} standalone>", BenchSettings(), {"line": wire}, {kind: emu}, {})
+    count = args.count if args.tcp is not None else 1
+    wires, emulators = {}, {}
+    for i in range(count):
+        name = "line" if count == 1 else f"line{i + 1}"
+        if args.tcp is not None:
+            port_end = EndSpec(name, "port", "tcp-listen", port=args.tcp + i)
+        elif "://" in args.port:
+            port_end = EndSpec(name, "port", "url", url=args.port)
+        else:
+            port_end = EndSpec(name, "port", "device", path=args.port)
+        wires[name] = WireSpec(name, (EndSpec(name, "emulator", "internal"), port_end), line,
+                               pacing=not args.no_pacing and args.tcp is None)
+        emu = f"{kind}{i + 1}" if count > 1 else kind
+        emulators[emu] = EmulatorSpec(emu, kind, name, "emulator",
+                                      {**options, **instance_options(kind, i, count)})
+    return Wiring(f"<{kind} standalone>", BenchSettings(), wires, emulators, {})
 
 
-async def serve(wiring: Wiring, run_dir: str, duration: float | None) -> None:
+def instance_options(kind: str, index: int, count: int) -> dict[str, Any]:
+    """Several robots in one world need their own names and starting places."""
+    if count == 1 or kind != "pioneer_sip":
+        return {}
+    return {"robot": f"robot{index + 1}", "start_pose": [0.0, 1000.0 * index, 0.0]}
+
+
+async def serve(wiring: Wiring, run_dir: str, duration: float | None,
+                world: World | None = None) -> None:
     clock = LoopClock()
-    panel = Panel(wiring, run_dir, clock)
+    panel = Panel(wiring, run_dir, clock, world=world)
     await panel.start()
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
-    print(f"{next(iter(wiring.emulators))} on {panel.ports['line.port']} "
-          f"({wiring.wires['line'].line_settings}); capture in {run_dir}/capture", flush=True)
+    for emu in wiring.emulators.values():
+        spec = wiring.wires[emu.wire]
+        print(f"{emu.name} on {panel.ports[f'{emu.wire}.port']} ({spec.line_settings}"
+              f"{'' if spec.pacing else ', unpaced'}); capture in {run_dir}/capture",
+              flush=True)
     try:
         await asyncio.wait_for(stop.wait(), duration)
     except asyncio.TimeoutError:
@@ -80,7 +108,8 @@ def main(kind: str, argv: list[str] | None = None) -> None:
     args = parse_args(kind, argv)
     try:
         wiring = one_wire(kind, args)
+        world = load_world_file(args.world) if args.world else None
         run_dir = args.run_dir or tempfile.mkdtemp(prefix=f"prabench-{kind}-")
-        asyncio.run(serve(wiring, os.path.abspath(run_dir), args.duration))
+        asyncio.run(serve(wiring, os.path.abspath(run_dir), args.duration, world))
     except (BenchError, ValueError) as e:
         raise SystemExit(f"{kind}: {e}") from None

@@ -178,7 +178,7 @@ def test_standalone_emulator_on_a_real_port(socat_pair):
                              "--no-pacing", "-o", "upper=true", "--for", "20"],
                             stdout=subprocess.PIPE, text=True, cwd=ROOT)
     try:
-        assert proc.stdout.readline().startswith(f"echo on {dev} (9600 8N1)")
+        assert proc.stdout.readline().startswith(f"echo on {dev} (9600 8N1, unpaced)")
         import serial
         with serial.Serial(far, timeout=5) as f:
             f.write(b"ping")

@@ -232,12 +232,12 @@ def test_registry_rows() -> None:
     for name, info in registry.PROTOCOLS.items():
         assert info.name == name
         assert info.description
-        decoder = info.decoder()
-        assert isinstance(decoder, Decoder)
-        decoder.feed(b"hi")
-        assert info.annotate(decoder.next_frame()) == "68 69  |hi|"
+        assert isinstance(info.decoder(), Decoder)
+    raw = registry.PROTOCOLS["raw"].decoder()
+    raw.feed(b"hi")
+    assert registry.PROTOCOLS["raw"].annotate(raw.next_frame()) == "68 69  |hi|"
 
 
 def test_registry_unknown_lists_known() -> None:
-    with pytest.raises(KeyError, match=r"unknown protocol 'nope' \(known: raw\)"):
+    with pytest.raises(KeyError, match=r"unknown protocol 'nope' \(known: arcos, raw\)"):
         registry.get("nope")

@@ -10,7 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from wires import raw
+from wires import arcos, raw
 from wires.base import Decoder
 
 
@@ -30,6 +30,12 @@ PROTOCOLS: dict[str, ProtocolInfo] = {
         description="no known protocol: one chunk per burst, shown as hex and ASCII",
         decoder=raw.RawDecoder,
         annotate=raw.annotate,
+    ),
+    "arcos": ProtocolInfo(
+        name="arcos",
+        description="Pioneer ARCOS SIP protocol",
+        decoder=arcos.PacketDecoder,
+        annotate=arcos.annotate,
     ),
 }
 

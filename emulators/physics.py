@@ -1,0 +1,345 @@
+"""The physics of the world as small pure functions: no clock, no state, no I/O.
+
+Units: mm, mm/s, seconds, radians; world frame x right, y up, heading 0 = +x, CCW positive.
+Randomness always comes from an injected ``numpy.random.Generator``, so every result is
+reproducible from a seed. The simulation (:class:`emulators.world.World`) owns time and calls
+these with its ``dt``, after Lewis's ``approaches`` helpers.
+
+Contents: differential drive (thesis eq. 2.6), rate-limited approach, ray casting against
+segments and circles, the sonar beam with specular loss (thesis Fig 6.5), circle collision,
+and the systematic odometry error model (thesis §3.2, Fig 3.2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import numpy as np
+
+__all__ = [
+    "Pose", "wrap_angle", "arc_step", "diff_drive", "approach", "mount", "ray_cast",
+    "ray_cast_many", "sonar_range", "sonar_scan", "circle_hits_segments", "circle_hits_circles",
+    "contact_bearing", "contact_sides", "point_in_polygon", "OdometryModel",
+    "SONAR_MAX_RANGE", "SONAR_BEAM_WIDTH", "SONAR_RAYS", "SONAR_MAX_INCIDENCE", "SONAR_NOISE",
+]
+
+#: ARIA ArSonarDevice's maximum range (research/arcos.md §6.3).
+SONAR_MAX_RANGE = 5000.0
+#: Full beam width: MobileSim's sonar view is 30° (research/arcos.md §6.3).
+SONAR_BEAM_WIDTH = math.radians(30.0)
+#: Rays cast across the beam: offsets -15, -7.5, 0, 7.5, 15° for the default beam.
+SONAR_RAYS = 5
+#: A ray meeting a surface further than this from the normal returns no echo (specular
+#: loss). 22.5° is the critical angle Webots applies to its "sonar" DistanceSensor rays; with
+#: a 30° beam a flat wall stays visible up to 37.5° between the beam axis and its normal.
+SONAR_MAX_INCIDENCE = math.radians(22.5)
+#: Range noise, standard deviation as a fraction of the range: the ±1 % accuracy of the
+#: Polaroid 6500 ranging module the Pioneer sonar rings are built on.
+SONAR_NOISE = 0.01
+
+_EPS = 1e-12
+
+
+@dataclass(frozen=True, slots=True)
+class Pose:
+    """A position and heading in the world frame: mm, mm, radians (0 = +x, CCW positive).
+
+    The geometry's value type; :mod:`emulators.world` re-exports it."""
+
+    x: float
+    y: float
+    th: float
+
+
+def wrap_angle(a: float) -> float:
+    """``a`` in (-π, π]."""
+    a = math.remainder(a, math.tau)
+    return math.pi if a == -math.pi else a
+
+
+# --- Motion ------------------------------------------------------------------------------
+
+def arc_step(pose: Pose, distance: float, dtheta: float) -> Pose:
+    """Move along a circular arc of length ``distance`` that turns by ``dtheta``.
+
+    Exact for constant curvature: the chord has length ``distance · sinc(dθ/2)`` and
+    points along the mean heading ``θ + dθ/2``. The sinc form has no 1/ω singularity, so
+    the straight line (dθ = 0) is the same formula.
+    """
+    half = dtheta / 2
+    chord = distance if abs(half) < 1e-9 else distance * math.sin(half) / half
+    mid = pose.th + half
+    return Pose(pose.x + chord * math.cos(mid), pose.y + chord * math.sin(mid),
+                wrap_angle(pose.th + dtheta))
+
+
+def diff_drive(pose: Pose, v_left: float, v_right: float, wheel_base: float,
+               dt: float) -> Pose:
+    """The pose after ``dt`` seconds at constant wheel speeds: thesis eq. 2.6,
+    ``v = (vR + vL)/2``, ``ω = (vR - vL)/b``, ``ẋ = v cos θ``, ``ẏ = v sin θ``,
+    ``θ̇ = ω``, integrated exactly: a circular arc, a straight line when ω = 0, a spin in
+    place when v = 0."""
+    v = (v_right + v_left) / 2
+    omega = (v_right - v_left) / wheel_base
+    return arc_step(pose, v * dt, omega * dt)
+
+
+def approach(current: float, target: float, rate: float, dt: float) -> float:
+    """``current`` moved toward ``target`` by at most ``rate · dt`` (Lewis's
+    ``approaches.linear``): one step of a trapezoidal velocity profile when ``rate`` is an
+    acceleration. Never overshoots; ``rate`` is taken as a magnitude."""
+    step = abs(rate) * dt
+    if abs(target - current) <= step:
+        return target
+    return current + step if target > current else current - step
+
+
+def mount(pose: Pose, x: float, y: float, th: float) -> Pose:
+    """The world pose of a sensor mounted at ``(x, y, th)`` in the robot frame."""
+    c, s = math.cos(pose.th), math.sin(pose.th)
+    return Pose(pose.x + c * x - s * y, pose.y + s * x + c * y, wrap_angle(pose.th + th))
+
+
+# --- Ray casting -------------------------------------------------------------------------
+
+def ray_cast_many(ox: float, oy: float, angles: np.ndarray, segments: np.ndarray,
+                  circles: np.ndarray | None, max_range: float) -> tuple[np.ndarray, np.ndarray]:
+    """Cast rays from ``(ox, oy)`` at each of ``angles``, vectorised over rays, segments
+    ``(N, 4)`` rows ``x1 y1 x2 y2`` and circles ``(M, 3)`` rows ``cx cy r``.
+
+    Returns ``(distance, incidence)`` arrays, one entry per ray: the nearest hit within
+    ``max_range`` and the angle between the ray and the surface normal there (0 = head-on,
+    π/2 = grazing); ``inf`` and ``nan`` where a ray hits nothing. A ray starting inside a
+    circle hits it at distance 0, head-on. Segments parallel to a ray are not hit.
+    """
+    angles = np.atleast_1d(np.asarray(angles, dtype=float))
+    dx, dy = np.cos(angles)[:, None], np.sin(angles)[:, None]  # (R, 1)
+    best = np.full(angles.shape, np.inf)
+    inc = np.full(angles.shape, np.nan)
+    for dist, cos_inc in (_hit_segments(ox, oy, dx, dy, segments),
+                          _hit_circles(ox, oy, dx, dy, circles)):
+        if dist.shape[1] == 0:
+            continue
+        dist = np.where(dist <= max_range, dist, np.inf)
+        k = np.argmin(dist, axis=1)
+        near = dist[np.arange(len(k)), k]
+        better = near < best
+        best = np.where(better, near, best)
+        inc = np.where(better, np.arccos(np.clip(cos_inc[np.arange(len(k)), k], 0, 1)), inc)
+    return best, inc
+
+
+def _hit_segments(ox: float, oy: float, dx: np.ndarray, dy: np.ndarray,
+                  segments: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ray/segment distances ``(R, N)`` (inf: no hit) and |cos| of the incidence angle.
+
+    Ray ``o + t·d``, segment ``p + u·e``: ``t = (p−o)×e / d×e``, ``u = (p−o)×d / d×e``."""
+    seg = np.asarray(segments, dtype=float).reshape(-1, 4)
+    px, py = seg[:, 0], seg[:, 1]
+    ex, ey = seg[:, 2] - px, seg[:, 3] - py
+    wx, wy = px - ox, py - oy
+    denom = dx * ey - dy * ex  # (R, N)
+    ok = np.abs(denom) > _EPS
+    safe = np.where(ok, denom, 1.0)
+    t = (wx * ey - wy * ex) / safe
+    u = (wx * dy - wy * dx) / safe
+    hit = ok & (t >= 0) & (u >= 0) & (u <= 1)
+    length = np.hypot(ex, ey)
+    cos_inc = np.abs(denom) / np.where(length > 0, length, 1.0)  # |d × ê| = |d · n̂|
+    return np.where(hit, t, np.inf), cos_inc
+
+
+def _hit_circles(ox: float, oy: float, dx: np.ndarray, dy: np.ndarray,
+                 circles: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Ray/circle distances ``(R, M)`` and |cos| of the incidence angle (normal = radius)."""
+    if circles is None:
+        empty = np.empty((dx.shape[0], 0))
+        return empty, empty
+    cir = np.asarray(circles, dtype=float).reshape(-1, 3)
+    fx, fy, r = ox - cir[:, 0], oy - cir[:, 1], cir[:, 2]
+    b = dx * fx + dy * fy  # (R, M)
+    c = fx * fx + fy * fy - r * r  # (M,)
+    disc = b * b - c
+    inside = np.broadcast_to(c <= 0, disc.shape)
+    t = -b - np.sqrt(np.maximum(disc, 0.0))
+    hit = (disc >= 0) & (t >= 0)
+    dist = np.where(inside, 0.0, np.where(hit, t, np.inf))
+    hx, hy = ox + dx * dist - cir[:, 0], oy + dy * dist - cir[:, 1]
+    cos_inc = np.abs(dx * hx + dy * hy) / np.where(r > 0, r, 1.0)
+    return dist, np.where(inside, 1.0, cos_inc)
+
+
+def ray_cast(ox: float, oy: float, angle: float, segments: np.ndarray,
+             circles: np.ndarray | None, max_range: float) -> tuple[float, float] | None:
+    """The nearest hit of one ray: ``(distance, incidence)`` or None within ``max_range``.
+
+    ``incidence`` is the angle between the ray and the surface normal (0 = head-on). See
+    :func:`ray_cast_many` for the geometry."""
+    dist, inc = ray_cast_many(ox, oy, np.array([angle]), segments, circles, max_range)
+    return None if math.isinf(dist[0]) else (float(dist[0]), float(inc[0]))
+
+
+# --- Sonar -------------------------------------------------------------------------------
+
+def sonar_range(ox: float, oy: float, heading: float, segments: np.ndarray,
+                circles: np.ndarray | None, rng: np.random.Generator | None = None, *,
+                max_range: float = SONAR_MAX_RANGE, beam_width: float = SONAR_BEAM_WIDTH,
+                rays: int = SONAR_RAYS, max_incidence: float = SONAR_MAX_INCIDENCE,
+                noise: float = SONAR_NOISE) -> float:
+    """One sonar reading (mm) from a transducer at ``(ox, oy)`` aimed at ``heading``.
+
+    * ``rays`` rays spread evenly across ``beam_width`` (one ray: the axis only);
+    * specular model (thesis Fig 6.5): a ray meeting a surface more than ``max_incidence``
+      from its normal is reflected away and returns no echo;
+    * the reading is the nearest echo of any ray; no echo at all reads ``max_range``;
+    * Gaussian noise of standard deviation ``noise · range`` is added to an echo when ``rng``
+      is given (one draw per echo), and the result is clipped to ``[0, max_range]``.
+    """
+    half = beam_width / 2
+    offsets = np.zeros(1) if rays <= 1 else np.linspace(-half, half, rays)
+    dist, inc = ray_cast_many(ox, oy, heading + offsets, segments, circles, max_range)
+    echo = np.where(inc <= max_incidence + 1e-12, dist, np.inf)  # nan (no hit) compares False
+    nearest = float(echo.min())
+    if math.isinf(nearest):
+        return max_range
+    if rng is not None and noise > 0:
+        nearest += float(rng.normal(0.0, noise * nearest))
+    return min(max(nearest, 0.0), max_range)
+
+
+def sonar_scan(pose: Pose, units: Iterable, segments: np.ndarray,
+               circles: np.ndarray | None, rng: np.random.Generator | None = None,
+               **model: float) -> dict[int, float]:
+    """Readings of several transducers (objects with ``number, x, y, th``, e.g.
+    :class:`emulators.robots.SonarUnit`) on a robot at ``pose``: ``{number: range}``."""
+    out = {}
+    for unit in units:
+        s = mount(pose, unit.x, unit.y, unit.th)
+        out[unit.number] = sonar_range(s.x, s.y, s.th, segments, circles, rng, **model)
+    return out
+
+
+# --- Collision ---------------------------------------------------------------------------
+
+def circle_hits_segments(cx: float, cy: float, r: float,
+                         segments: np.ndarray) -> list[tuple[float, float]]:
+    """Contact points of a circle (the robot body) with segments: for every segment closer
+    than ``r`` to the centre, the point of the segment nearest the centre."""
+    seg = np.asarray(segments, dtype=float).reshape(-1, 4)
+    if len(seg) == 0:
+        return []
+    px, py = seg[:, 0], seg[:, 1]
+    ex, ey = seg[:, 2] - px, seg[:, 3] - py
+    ee = ex * ex + ey * ey
+    u = np.clip(((cx - px) * ex + (cy - py) * ey) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
+    qx, qy = px + u * ex, py + u * ey
+    near = np.hypot(qx - cx, qy - cy) < r
+    return [(float(x), float(y)) for x, y in zip(qx[near], qy[near])]
+
+
+def circle_hits_circles(cx: float, cy: float, r: float,
+                        circles: np.ndarray | None) -> list[tuple[float, float]]:
+    """Contact points of a circle with other circles ``(M, 3)``: for each overlapping one,
+    the point of our rim toward its centre (our centre itself if the centres coincide)."""
+    if circles is None:
+        return []
+    cir = np.asarray(circles, dtype=float).reshape(-1, 3)
+    out = []
+    for ox, oy, orad in cir:
+        d = math.hypot(ox - cx, oy - cy)
+        if d < r + orad:
+            out.append((cx, cy) if d == 0 else (cx + (ox - cx) * r / d, cy + (oy - cy) * r / d))
+    return out
+
+
+def contact_bearing(pose: Pose, point: tuple[float, float]) -> float:
+    """Direction of a contact point seen from the robot, relative to its heading, in
+    (-π, π]: 0 straight ahead, +π/2 on the left."""
+    return wrap_angle(math.atan2(point[1] - pose.y, point[0] - pose.x) - pose.th)
+
+
+def contact_sides(bearings: Iterable[float]) -> frozenset[str]:
+    """The sides touched, from contact bearings: "front" / "rear" (ahead of or behind the
+    axle) and "left" / "right"; a contact dead ahead is only "front", abeam only a side."""
+    sides: set[str] = set()
+    for b in bearings:
+        c, s = math.cos(b), math.sin(b)
+        if abs(c) > 1e-9:
+            sides.add("front" if c > 0 else "rear")
+        if abs(s) > 1e-9:
+            sides.add("left" if s > 0 else "right")
+    return frozenset(sides)
+
+
+def point_in_polygon(x: float, y: float, points: Sequence[tuple[float, float]]) -> bool:
+    """Even-odd rule: is ``(x, y)`` inside the closed polygon ``points``?"""
+    inside = False
+    for (x1, y1), (x2, y2) in zip(points, (*points[1:], points[0])):
+        if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
+            inside = not inside
+    return inside
+
+
+# --- Odometry ----------------------------------------------------------------------------
+
+@dataclass(frozen=True, slots=True)
+class OdometryModel:
+    """Systematic (and optional random) odometry error of one robot (thesis §3.2, Fig 3.2).
+
+    The robot's dead reckoning believes the nominal geometry: both wheels of the nominal
+    diameter and wheel base ``wheel_base``. The real robot differs:
+
+    * ``wheel_diameter_error`` ε_d: the right wheel is ``1 + ε_d`` times the left one
+      (+0.01: right wheel 1 % larger), their mean staying nominal, so
+      ``D_L = D·2/(2+ε_d)``, ``D_R = D·2(1+ε_d)/(2+ε_d)``;
+    * ``wheel_base_error`` ε_b: the true wheel base is ``wheel_base · (1 + ε_b)``;
+    * ``noise``: random error of each wheel's measured distance, standard deviation
+      ``noise · √|d|`` for a travel ``d`` (mm/√mm), so it does not depend on the step size.
+
+    Encoders count turns of the real wheels; the robot converts them with the nominal
+    diameter, so it measures ``d_true / scale`` per wheel and integrates with the nominal
+    wheel base. The motor controller regulates encoder rates, so a commanded wheel speed
+    becomes a ground speed ``v · scale`` (:meth:`ground_speeds`).
+    """
+
+    wheel_base: float
+    wheel_diameter_error: float = 0.0
+    wheel_base_error: float = 0.0
+    noise: float = 0.0
+
+    @property
+    def left_scale(self) -> float:
+        """True/nominal diameter of the left wheel."""
+        return 2 / (2 + self.wheel_diameter_error)
+
+    @property
+    def right_scale(self) -> float:
+        """True/nominal diameter of the right wheel."""
+        return 2 * (1 + self.wheel_diameter_error) / (2 + self.wheel_diameter_error)
+
+    @property
+    def true_wheel_base(self) -> float:
+        return self.wheel_base * (1 + self.wheel_base_error)
+
+    def ground_speeds(self, v_left: float, v_right: float) -> tuple[float, float]:
+        """True wheel ground speeds for commanded (encoder-rate) speeds."""
+        return v_left * self.left_scale, v_right * self.right_scale
+
+    def measured(self, d_left_true: float, d_right_true: float,
+                 rng: np.random.Generator | None = None) -> tuple[float, float]:
+        """Wheel distances as the encoders report them, in nominal mm."""
+        dl, dr = d_left_true / self.left_scale, d_right_true / self.right_scale
+        if rng is not None and self.noise > 0:
+            dl += float(rng.normal(0.0, self.noise * math.sqrt(abs(dl))))
+            dr += float(rng.normal(0.0, self.noise * math.sqrt(abs(dr))))
+        return dl, dr
+
+    def step(self, pose_est: Pose, d_left_true: float, d_right_true: float,
+             rng: np.random.Generator | None = None) -> Pose:
+        """The robot's new dead-reckoned pose after its wheels truly rolled ``d_left_true``
+        and ``d_right_true`` mm: eq. 2.6 over one encoder interval, with the measured
+        distances and the nominal wheel base (``Δs = (dR + dL)/2``, ``Δθ = (dR − dL)/b``)."""
+        dl, dr = self.measured(d_left_true, d_right_true, rng)
+        return arc_step(pose_est, (dl + dr) / 2, (dr - dl) / self.wheel_base)

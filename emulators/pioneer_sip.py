@@ -1,0 +1,334 @@
+"""Pioneer 3-DX / PeopleBot emulator: the ARCOS interface of :mod:`emulators.pioneer.robot`.
+
+Connection states, as ARCOS runs them (Pioneer 2/3 manual; research/arcos.md §2):
+
+``wait``
+    SYNC0 and SYNC1 are echoed; SYNC2 is answered with name, class and subclass and moves
+    to ``connected``. Bytes before ``FA FB`` (ARIA writes ``WMS2\\r`` first) are skipped by
+    the decoder. Other commands, and 0/1/2 carrying an argument (ARIA's ``CLOSE(1)`` from
+    a client that still thinks it is connected), are ignored and counted.
+``connected``
+    Commands 0/1/2 now mean PULSE/OPEN/CLOSE. OPEN starts the SIP stream (``open``).
+``open``
+    A SIP every ``sip_cycle`` (100 ms), then an ENCODERpac / IOpac when requested. A
+    client that restarts while the stream runs sends SYNC0 — a PULSE now — sees SIPs and
+    sends CLOSE, which stops the stream, stops and disables the motors and returns to
+    ``wait``: ARIA's recovery then syncs again.
+
+Every packet resets the watchdog. Unknown commands are ignored and counted in
+``stats``. Standalone: ``python -m emulators.pioneer_sip --port PATH | --tcp 8101
+[--world world.yaml] [-o name=...]``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+import numpy as np
+
+from bench.clock import Timer
+from emulators.base import Device
+from emulators.pioneer.motion import Limits
+from emulators.pioneer.robot import PioneerRobot, SensorModel
+from emulators.robots import BODIES
+from emulators.world import Pose, World
+from wires.arcos import VEL2_DIVISOR, Cmd, Command, PacketDecoder, decode_command, \
+    encode_packet, split_2bytes
+from wires.arcos_server import ConfigPac, EncoderPac, IoPac, Sip, SyncReply
+from wires.base import FrameError
+
+STALL = PacketDecoder.STALL_TIMEOUT  # ARIA drops a packet whose body stalls this long
+TOP = {"trans_vel": 2200, "rot_vel": 500, "trans_acc": 2000, "rot_acc": 500}  # p3dx-sh.p
+
+
+class PioneerDevice(Device):
+    defaults = {
+        "robot": "robot",  # which robot of the world this base drives
+        "start_pose": [0.0, 0.0, 0.0],  # x, y mm, heading deg, if the world lacks it
+        "body": "p3dx",  # if the world lacks the robot
+        "name": "PRA-Pioneer",  # SYNC2 name: not "MobileSim", so ARIA expects a robot
+        "robot_class": "Pioneer",
+        "subclass": None,  # default: the body's (p3dx-sh / peoplebot-sh)
+        "serial": "PRA-0001",  # CONFIGpac serial: not "SIM"
+        "sip_cycle": 0.1,
+        "watchdog": 2.0,
+        "motors_enabled": False,
+        "sonar_cycle": 0.04,
+        "sonar_report": "new",  # "new": readings since the last SIP; "all": every disc
+        "sonar_noise": SensorModel.sonar_noise,
+        "sonar_beam": SensorModel.sonar_beam,
+        "sonar_rays": SensorModel.sonar_rays,
+        "sonar_specular": SensorModel.sonar_specular,
+        "sonar_max_range": SensorModel.sonar_max_range,
+        "compass_bias": 0.0,
+        "compass_noise": 0.0,
+        "battery": 13.0,  # volts
+        "trans_vel_max": Limits.trans_vel_max,
+        "rot_vel_max": Limits.rot_vel_max,
+        "trans_accel": Limits.trans_accel,
+        "trans_decel": Limits.trans_decel,
+        "rot_accel": Limits.rot_accel,
+        "rot_decel": Limits.rot_decel,
+        "ticks_per_mm": 31,  # ENCODERpac scale; see docs/pioneer.md
+    }
+
+    def __init__(self, options: dict[str, Any] | None = None, world: World | None = None,
+                 seed: int = 0) -> None:
+        super().__init__(options, world if world is not None else World.default(), seed)
+        o = self.options
+        name = o["robot"]
+        if name not in self.world.robots:
+            x, y, th = o["start_pose"]
+            self.world.add_robot(name, BODIES[o["body"]], Pose(x, y, math.radians(th)))
+        state = self.world.robots[name]
+        self.subclass = o["subclass"] or state.body.name
+        limits = Limits(*(float(o[k]) for k in ("trans_vel_max", "rot_vel_max", "trans_accel",
+                                                "trans_decel", "rot_accel", "rot_decel")))
+        sensors = SensorModel(o["sonar_max_range"], o["sonar_beam"], int(o["sonar_rays"]),
+                              o["sonar_specular"], o["sonar_noise"], o["compass_bias"],
+                              o["compass_noise"])
+        self.robot = PioneerRobot(self.world, state, limits, sensors,
+                                  np.random.Generator(np.random.PCG64(seed)),
+                                  watchdog=float(o["watchdog"]),
+                                  sonar_cycle=float(o["sonar_cycle"]),
+                                  sonar_report=o["sonar_report"],
+                                  motors_enabled=bool(o["motors_enabled"]))
+        self.state = "wait"
+        self.decoder = PacketDecoder()
+        self.stats: dict[str, int] = {"packets": 0, "ignored": 0, "unknown": 0, "sips": 0}
+        self.digout = 0xFF
+        self.encoder_stream = 0
+        self.io_stream = 0
+        self.battery = float(o["battery"])
+        self._sip_timer: Timer | None = None
+        self._stall_timer: Timer | None = None
+        self._last_rx = 0.0
+        self._handlers = self._command_table()
+
+    # --- bytes in ---
+    def receive(self, data: bytes) -> None:
+        self.decoder.feed(data)
+        for packet in self.decoder.frames():
+            self.stats["packets"] += 1
+            try:
+                command = decode_command(packet)
+            except FrameError:
+                self.stats["ignored"] += 1
+                continue
+            self.robot.packet_received()
+            self._handle(command)
+        if self.clock is not None and self.decoder.mid_packet:
+            self._last_rx = self.clock.now()
+            if self._stall_timer is None:
+                self._stall_timer = self.clock.call_later(STALL, self._check_stall)
+
+    def _check_stall(self) -> None:
+        """ARIA's rule: a packet whose body stalls for 100 ms is dropped."""
+        self._stall_timer = None
+        if not self.decoder.mid_packet or self.clock is None:
+            return
+        idle = self.clock.now() - self._last_rx
+        if idle >= STALL:
+            self.decoder.stall()
+        else:
+            self._stall_timer = self.clock.call_later(STALL - idle, self._check_stall)
+
+    def _send(self, frame: bytes) -> None:
+        if self.port is not None:
+            self.port.write(frame)
+
+    # --- connection state machine ---
+    def _handle(self, cmd: Command) -> None:
+        n = cmd.number
+        if self.state == "wait":
+            if n in (Cmd.SYNC0, Cmd.SYNC1, Cmd.SYNC2) and cmd.arg is not None:
+                # SYNCs carry no argument: this is ARIA's CLOSE(1) (or an OPEN(1)) from a
+                # client that still believes it is connected; answering it as SYNC2
+                # would leave the robot half-connected under the client's feet.
+                self.stats["ignored"] += 1
+            elif n in (Cmd.SYNC0, Cmd.SYNC1):
+                self._send(encode_packet(n))
+            elif n == Cmd.SYNC2:
+                self._send(SyncReply(self.options["name"], self.options["robot_class"],
+                                     self.subclass).encode())
+                self.state = "connected"
+            else:
+                self.stats["ignored"] += 1
+            return
+        if n == Cmd.PULSE:
+            return
+        if n == Cmd.OPEN:
+            if self.state != "open":
+                self.state = "open"
+                self._start_stream()
+            return
+        if n == Cmd.CLOSE:
+            self._close()
+            return
+        handler = self._handlers.get(n)
+        if handler is None:
+            self.stats["unknown"] += 1
+            return
+        handler(cmd.arg if isinstance(cmd.arg, int) else 0, cmd)
+
+    def _close(self) -> None:
+        self.state = "wait"
+        self.robot.release()
+        self.encoder_stream = self.io_stream = 0
+        if self._sip_timer is not None:
+            self._sip_timer.cancel()
+            self._sip_timer = None
+
+    # --- commands (ARIA ArCommands numbers; units in docs/arcos.md) ---
+    def _command_table(self) -> dict[int, Callable[[int, Command], None]]:
+        r, m, lim = self.robot, self.robot.motion, self.robot.limits
+
+        def accel(attr_up: str, attr_down: str, top: float) -> Callable[[int, Command], None]:
+            def apply(arg: int, _c: Command) -> None:  # + sets accel, - sets decel
+                if arg:
+                    setattr(lim, attr_up if arg > 0 else attr_down, min(abs(arg), top))
+            return apply
+
+        def vel2(arg: int, _c: Command) -> None:
+            left, right = split_2bytes(arg)
+            m.set_wheels(left * VEL2_DIVISOR, right * VEL2_DIVISOR)
+
+        def digout(arg: int, _c: Command) -> None:
+            mask, value = (b & 0xFF for b in split_2bytes(arg))
+            self.digout = (self.digout & ~mask | value & mask) & 0xFF
+
+        def heading(arg: int, _c: Command) -> None:
+            m.head(math.radians(arg))
+
+        def dheading(arg: int, _c: Command) -> None:
+            m.head(r.odometry.th + math.radians(arg))
+
+        def sonar_cycle(arg: int, _c: Command) -> None:
+            if 2 <= arg <= 120:
+                r.sonar.cycle = arg / 1000
+
+        def polling(_arg: int, c: Command) -> None:
+            r.sonar.set_polling(c.arg if isinstance(c.arg, bytes) else b"")
+
+        def ignore(_arg: int, _c: Command) -> None:
+            self.stats["ignored"] += 1
+
+        return {
+            Cmd.ENABLE: lambda a, c: r.enable(bool(a)),
+            Cmd.SETA: accel("trans_accel", "trans_decel", TOP["trans_acc"]),
+            Cmd.SETRA: accel("rot_accel", "rot_decel", TOP["rot_acc"]),
+            Cmd.SETV: lambda a, c: setattr(lim, "trans_vel_max", min(abs(a), TOP["trans_vel"])),
+            Cmd.SETRV: lambda a, c: setattr(lim, "rot_vel_max", min(abs(a), TOP["rot_vel"])),
+            Cmd.SETO: lambda a, c: r.reset_odometry(),
+            Cmd.MOVE: lambda a, c: m.move(a),
+            Cmd.ROTATE: lambda a, c: m.set_rot_vel(a),
+            Cmd.RVEL: lambda a, c: m.set_rot_vel(a),
+            Cmd.VEL: lambda a, c: m.set_vel(a),
+            Cmd.HEAD: heading,
+            Cmd.DHEAD: dheading,
+            Cmd.VEL2: vel2,
+            Cmd.STOP: lambda a, c: m.stop(),
+            Cmd.ESTOP: lambda a, c: m.emergency_stop(),
+            Cmd.CONFIG: lambda a, c: self._send(self.config_packet().encode()),
+            Cmd.ENCODER: lambda a, c: self._stream("encoder_stream", a),
+            Cmd.IOREQUEST: lambda a, c: self._stream("io_stream", a),
+            Cmd.SONAR: lambda a, c: r.sonar.set_enabled(a),
+            Cmd.SONARCYCLE: sonar_cycle,
+            Cmd.POLLING: polling,
+            Cmd.DIGOUT: digout,
+            Cmd.BUMPSTALL: ignore,  # stored by ARCOS; stall behaviour here is unconditional
+            Cmd.SAY: ignore,
+            Cmd.HOSTBAUD: ignore,  # CONFIG reports AUTOBAUD 0, so ARIA does not send it
+            Cmd.BATTEST: lambda a, c: setattr(self, "battery", a / 10 if a else
+                                              float(self.options["battery"])),
+        }
+
+    def _stream(self, attr: str, arg: int) -> None:
+        """ENCODER / IOREQUEST: 0 stop, 1 one packet (with the next SIP), >1 continuous."""
+        setattr(self, attr, arg)
+
+    # --- bytes out ---
+    def _start_stream(self) -> None:
+        if self.clock is None:
+            return
+        start = self.clock.now()
+        cycle = float(self.options["sip_cycle"])
+        count = 0
+
+        def tick() -> None:
+            nonlocal count
+            count += 1
+            self._sip_timer = self.clock.call_at(start + (count + 1) * cycle, tick)
+            self.send_sip()
+
+        self._sip_timer = self.clock.call_at(start + cycle, tick)
+
+    def send_sip(self) -> None:
+        self.stats["sips"] += 1
+        self._send(self.sip().encode())
+        for attr, build in (("encoder_stream", self.encoder_packet),
+                            ("io_stream", self.io_packet)):
+            if getattr(self, attr):
+                self._send(build().encode())
+                if getattr(self, attr) == 1:
+                    setattr(self, attr, 0)
+
+    def sip(self) -> Sip:
+        r = self.robot
+        lv, rv = r.wheel_speeds
+        volts = round(self.battery * 10)
+        return Sip(
+            moving=r.moving, x=r.xpos, y=r.ypos, th=r.thpos, l_vel=lv, r_vel=rv,
+            battery=min(volts, 255), stall_bumpers=r.stall_bits | r.bumper_bits,
+            control=r.control, flags=r.flags, compass=r.compass,
+            sonars=r.sonar.take_for_sip(), grip_state=0, anport=0, analog=0, digin=0xFF,
+            digout=self.digout, battery_x10=volts, charge_state=0,
+            rot_vel=int(round(math.degrees(r.motion.w) * 10)), fault_flags=0, lat_vel=0,
+            temperature=-127, state_of_charge=0)
+
+    def config_packet(self) -> ConfigPac:
+        lim, body = self.robot.limits, self.robot.state.body
+        return ConfigPac(
+            robot_type=self.options["robot_class"], subtype=self.subclass,
+            serial_number=self.options["serial"], rot_vel_top=TOP["rot_vel"],
+            trans_vel_top=TOP["trans_vel"], rot_acc_top=TOP["rot_acc"],
+            trans_acc_top=TOP["trans_acc"], name=self.options["name"],
+            sip_cycle=round(float(self.options["sip_cycle"]) * 1000),
+            front_sonar=1, rear_sonar=int(len(body.sonar) > 8),
+            watchdog=round(float(self.options["watchdog"]) * 1000),
+            rot_vel_max=round(lim.rot_vel_max), trans_vel_max=round(lim.trans_vel_max),
+            rot_accel=round(lim.rot_accel), rot_decel=round(lim.rot_decel),
+            trans_accel=round(lim.trans_accel), trans_decel=round(lim.trans_decel),
+            front_bumps=body.front_bumpers, rear_bumps=body.rear_bumpers,
+            sonar_cycle=round(self.robot.sonar.cycle * 1000), auto_baud=0,
+            ticks_mm=int(self.options["ticks_per_mm"]))
+
+    def encoder_packet(self) -> EncoderPac:
+        k = float(self.options["ticks_per_mm"])
+        left, right = (int(round(t * k)) & 0xFFFFFFFF for t in self.robot.encoder_ticks)
+        return EncoderPac(_s32(left), _s32(right))
+
+    def io_packet(self) -> IoPac:
+        return IoPac(digin=(0xFF,) * 4, digout=(self.digout, 0, 0, 0), analog=(0,) * 8)
+
+    # --- the simulation step ---
+    def tick(self, dt: float) -> None:
+        self.robot.tick(dt, streaming=self.state == "open")
+
+    def detach(self) -> None:
+        for timer in (self._sip_timer, self._stall_timer):
+            if timer is not None:
+                timer.cancel()
+        self._sip_timer = self._stall_timer = None
+        super().detach()
+
+
+def _s32(value: int) -> int:
+    return value - (1 << 32) if value & 0x80000000 else value
+
+
+if __name__ == "__main__":
+    from emulators.standalone import main
+
+    main("pioneer_sip")
