@@ -2,7 +2,7 @@
 
 A Unix socket (never a network port), one JSON object per line each way::
 
-    {"op": "status"}                                   -> {"ok": true, "wires": {...}}
+    {"op": "status"}                  -> {"ok": true, "wires": {...}, "devices": {...}, ...}
     {"op": "fault", "wire": "w", "drop": 0.01, ...}    -> {"ok": true, "faults": {...}}
     {"op": "unplug", "wire": "w", "seconds": 2.0}      -> {"ok": true}
     {"op": "ports"}                                    -> {"ok": true, "ports": {...}}
@@ -41,7 +41,7 @@ def handle(panel: Panel, request: dict[str, Any],
     """Answer one request (pure dispatch; the server only moves lines)."""
     op = request.get("op")
     if op == "status":
-        return {"ok": True, "wires": panel.status(),
+        return {"ok": True, "wires": panel.status(), "devices": panel.device_status(),
                 "programs": programs() if programs else {}}
     if op == "ports":
         return {"ok": True, "ports": panel.ports}

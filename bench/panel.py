@@ -138,6 +138,10 @@ class Panel:
     def status(self) -> dict[str, Any]:
         return {name: w.status() for name, w in self.wires.items()}
 
+    def device_status(self) -> dict[str, Any]:
+        """Each emulator's own counters (``stats``), by the internal end it drives."""
+        return {ref: dict(getattr(d, "stats", {})) for ref, d in self.devices.items()}
+
     def stop(self) -> None:
         if self.simulation is not None:
             self.simulation.stop()

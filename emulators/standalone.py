@@ -31,8 +31,9 @@ def parse_args(kind: str, argv: list[str] | None) -> argparse.Namespace:
                                 description=f"Run the {kind} emulator on one serial port.")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--port", help="serial device path or pyserial URL")
-    where.add_argument("--tcp", type=int, metavar="PORT",
-                       help="listen on 127.0.0.1:PORT instead (one client; no pacing)")
+    where.add_argument("--tcp", type=int, metavar="PORT", nargs="?", const=8101,
+                       help="listen on 127.0.0.1:PORT instead (default 8101, MobileSim's; "
+                            "one client; no pacing)")
     p.add_argument("--count", type=int, default=1,
                    help="with --tcp: this many emulators on PORT, PORT+1, … (one world)")
     p.add_argument("--world", help="world file (default: the documented default world)")

@@ -132,6 +132,19 @@ def test_specular_wall_at_grazing_incidence_reads_max_range():
     assert ranges[0] < 500  # sonar 0 faces the wall head-on (at 90°) and sees it
 
 
+def test_peoplebot_has_32_sonars_and_its_subclass():
+    h = Harness({"robots": {"robot": {"body": "peoplebot", "pose": [0, 0, 0]}}},
+                {"sonar_report": "all"})
+    for n in (0, 1):
+        h.send(n)
+    h.send(2)
+    assert b"peoplebot-sh\0" in bytes(h.port.out)
+    h.send(1, 1)
+    h.step(1.5)  # 8 discs per array at 40 ms: every disc has fired after 320 ms
+    assert sorted(dict(h.sips[-1].sonars)) == list(range(32))
+    assert h.sips[-1].flags & 0x1E == 0x1E  # four arrays on
+
+
 def test_new_readings_only_by_default():
     h = Harness()
     h.open()
