@@ -62,6 +62,7 @@ class WireSpec:
     protocol: str = "raw"
     faults: FaultSettings = FaultSettings()
     line: int = 0
+    collisions: bool = False  # medium only: overlapping transmissions garble each other
 
     def end(self, name: str) -> EndSpec:
         for e in self.ends:

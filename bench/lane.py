@@ -38,14 +38,17 @@ class LaneStats:
     dropped: int = 0
     flipped_bits: int = 0
     lost_unplugged: int = 0
+    collided: int = 0
 
 
 @dataclass(slots=True)
 class _Span:
-    """A burst on the line: byte i is due at ``t0 + (i + 1) * char_time``."""
+    """A burst on the line: byte i is due at ``t0 + (i + 1) * char_time``; it occupies the
+    line from ``start + i * char_time`` (``t0`` is ``start`` plus any latency)."""
 
     t0: float
     data: bytes
+    start: float
     sent: int = 0
 
 
@@ -112,8 +115,23 @@ class Lane:
         # Earliest t0 keeping this burst's first byte no earlier than the previous last.
         t0 = max(start + delay, self._last_due - c)
         self._last_due = t0 + len(data) * c
-        self._spans.append(_Span(t0, data))
+        self._spans.append(_Span(t0, data, start))
         self._pending += len(data)
+
+    def corrupt(self, t_from: float, t_to: float, garble: Callable[[bytes], bytes]) -> int:
+        """Replace the undelivered bytes on the line during [t_from, t_to) (a collision on a
+        shared medium) with ``garble(bytes)``; returns how many bytes were hit."""
+        c, hit = self.char_time, 0
+        if c <= 0:
+            return 0
+        for span in self._spans:
+            first = max(span.sent, int((t_from - span.start) // c))
+            last = min(len(span.data), int(-(-(t_to - span.start) // c)))
+            if first < last:
+                span.data = span.data[:first] + garble(span.data[first:last]) + span.data[last:]
+                hit += last - first
+        self.stats.collided += hit
+        return hit
 
     def next_due(self) -> float | None:
         """When the next byte becomes deliverable, or None when nothing is pending."""

@@ -8,6 +8,11 @@ Back-pressure: when a lane from a sender holds more than ``HIGH_WATER`` undelive
 the pty as they would on a UART whose transmit buffer is full; reading resumes below
 ``LOW_WATER``.
 
+Collisions (``collisions: true`` on a paced medium, off by default): a member's burst
+occupies the air from when its line is free for its character times; where two members'
+bursts overlap, the overlapping bytes of both become random bytes (seeded) at every
+receiver, as two radio modems keying up at once garble each other.
+
 Line check: before forwarding a burst, the sender's and each receiver's line settings are
 read back (ptys only, see :mod:`bench.endpoints.pty`). Differences from the wire's settings
 are counted per end and reported once per episode; with ``strict_line`` the burst is
@@ -16,8 +21,11 @@ garbled as the receiving UART would sample it (:func:`bench.uart.garble`).
 
 from __future__ import annotations
 
+import math
 import zlib
 from dataclasses import asdict, dataclass
+
+import numpy as np
 
 from bench.config import FaultSettings, WireSpec
 from bench.endpoints import Endpoint
@@ -77,6 +85,13 @@ class Wire:
                                 faults=spec.faults, data_bits=spec.line_settings.bytesize)
                     self._lanes[src.name].append(_LaneService(self, lane, src, dst))
         self._paused: set[str] = set()
+        # Shared-medium collisions: when each member's transmissions are on the air.
+        self._char_time = char_time
+        self._air: dict[str, list[tuple[float, float]]] = {name: [] for name in endpoints}
+        self._air_free = {name: float("-inf") for name in endpoints}
+        self._garbage = np.random.Generator(np.random.PCG64(lane_seed(seed, spec.name, "*",
+                                                                      "collisions")))
+        self.collisions = 0
         self.mismatch_bursts = {name: 0 for name in endpoints}
         self._mismatch_state: dict[str, tuple[str, ...]] = {name: () for name in endpoints}
 
@@ -100,6 +115,8 @@ class Wire:
     def on_data(self, src: Endpoint, data: bytes) -> None:
         now = self._scheduler.clock.now()
         self.capture.record(now, data, sender=src.name)
+        if self.spec.collisions and self._char_time > 0:
+            data = self._collide(now, src, data)
         tx = self._effective(src)
         full = False
         for svc in self._lanes[src.name]:
@@ -113,6 +130,37 @@ class Wire:
         if full and src.name not in self._paused:
             self._paused.add(src.name)
             src.pause_reading()
+
+    def _collide(self, now: float, src: Endpoint, data: bytes) -> bytes:
+        """Half-duplex radio: bytes of two members on the air at once garble each other.
+
+        Both the new burst's overlapping bytes and the other member's undelivered ones
+        become random bytes (seeded), on every receiver.
+        """
+        c = self._char_time
+        start = max(now, self._air_free[src.name])
+        end = start + len(data) * c
+        self._air_free[src.name] = end
+        for other, spans in self._air.items():
+            spans[:] = [(a, b) for a, b in spans if b > now]  # only what is still on air
+            if other == src.name:
+                continue
+            for a, b in spans:
+                lo, hi = max(start, a), min(end, b)
+                if lo >= hi:
+                    continue
+                self.collisions += 1
+                i0, i1 = int((lo - start) // c), min(len(data), math.ceil((hi - start) / c))
+                data = data[:i0] + self._garble(data[i0:i1]) + data[i1:]
+                for svc in self._lanes[src.name]:
+                    svc.lane.stats.collided += i1 - i0
+                for svc in self._lanes[other]:
+                    svc.lane.corrupt(lo, hi, self._garble)
+        self._air[src.name].append((start, end))
+        return data
+
+    def _garble(self, data: bytes) -> bytes:
+        return self._garbage.integers(0, 256, len(data), dtype=np.uint8).tobytes()
 
     def maybe_resume(self, src: Endpoint) -> None:
         if src.name in self._paused and all(
@@ -142,6 +190,7 @@ class Wire:
             "line": str(self.spec.line_settings),
             "pacing": self.spec.pacing,
             "strict_line": self.spec.strict_line,
+            "collisions": self.collisions,
             "faults": asdict(self.faults),
             "lanes": {f"{ln.src}>{ln.dst}": asdict(ln.stats) for ln in self.lanes},
             "ends": {name: {"published": ep.published, "kind": ep.kind,

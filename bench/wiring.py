@@ -410,6 +410,8 @@ WIRE_FIELDS = {
     "pacing": _Field(_boolean, _dflt(WireSpec, "pacing"), "deliver at the line's rate"),
     "strict_line": _Field(_boolean, _dflt(WireSpec, "strict_line"), "garble on mismatch"),
     "medium": _Field(_boolean, _dflt(WireSpec, "medium"), "a shared bus of 2+ ends"),
+    "collisions": _Field(_boolean, _dflt(WireSpec, "collisions"),
+                         "medium: overlapping transmissions garble each other"),
     "protocol": _Field(_known("protocols", "protocol"), _dflt(WireSpec, "protocol"), "decoder"),
     "faults": _Field(_table(FAULT_FIELDS), None, "fault injection"),
     "ends": _Field(_named("end", END_FIELDS), doc="end name -> endpoint"),
@@ -458,6 +460,9 @@ def _build_wires(ctx: _Ctx, gots: Mapping[str, _Got]) -> dict[str, WireSpec]:
         elif g["ends"] is not None and not g["medium"] and n != 2:
             ctx.err(g.line, path, f"a point-to-point wire needs exactly 2 ends, got {n} "
                                   "(set 'medium: true' for a shared bus)")
+        if g["collisions"] and not g["medium"]:
+            ctx.err(g.nodes["collisions"], f"{path}.collisions",
+                    "collisions need a shared medium ('medium: true')")
         for e in (e for e in specs if e.kind == "tcp-listen" and e.port is not None):
             host = "127.0.0.1" if e.host == "localhost" else e.host
             clash = [(r, ln) for h, p, r, ln in listeners  # same host, or either a wildcard
@@ -469,7 +474,8 @@ def _build_wires(ctx: _Ctx, gots: Mapping[str, _Got]) -> dict[str, WireSpec]:
             listeners.append((host, e.port, e.ref, e.line))
         line = LineSettings(g["baud"], g["bytesize"], g["parity"], g["stopbits"])
         wires[name] = WireSpec(name, specs, line, g["pacing"], g["strict_line"], g["medium"],
-                               g["protocol"], FaultSettings(**_values(g["faults"])), g.line)
+                               g["protocol"], FaultSettings(**_values(g["faults"])), g.line,
+                               g["collisions"])
     return wires
 
 

@@ -121,3 +121,12 @@ def test_unplugged_lane_loses_bytes_in_and_out():
     out = drain(lane)
     assert b"".join(d for _, d in out) == b"cd"
     assert lane.stats.lost_unplugged == 4
+
+
+def test_corrupt_replaces_only_bytes_on_the_line_in_the_window():
+    lane = Lane("a", "b", C9600)
+    lane.accept(0.0, b"abcdef")
+    hit = lane.corrupt(2 * C9600, 4 * C9600, lambda b: b"?" * len(b))
+    assert hit == 2
+    assert b"".join(d for _, d in drain(lane)) == b"ab??ef"
+    assert lane.stats.collided == 2

@@ -329,3 +329,44 @@ wires:
 emulators:
   echo: {kind: echo, port: console.emu, options: {loud: 1}}
 """, tmp_path / "run")
+
+
+RADIO = """
+bench: {{seed: 5}}
+wires:
+  radio:
+    medium: true
+    baud: 9600
+    collisions: {collisions}
+    ends:
+      server: {{kind: pty}}
+      r1: {{kind: pty}}
+      r2: {{kind: pty}}
+"""
+
+
+def test_overlapping_radio_transmissions_garble_each_other(bench_panel):
+    tp = bench_panel(RADIO.format(collisions="true"))
+    one, two = bytes(range(40)), bytes(range(100, 140))
+    with serial.Serial(tp.port("radio.server")) as s, serial.Serial(tp.port("radio.r1")) as r1, \
+            serial.Serial(tp.port("radio.r2")) as r2:
+        r1.write(one)
+        r2.write(two)  # keyed up while r1's 42 ms burst is still on the air
+        heard = read_exactly(s, 80)
+        assert len(heard) == 80 and heard not in (one + two, two + one)
+        status = tp.call(handle, tp.panel, {"op": "status"})["wires"]["radio"]
+        assert status["collisions"] >= 1
+        assert status["lanes"]["r1>server"]["collided"] > 0
+        assert status["lanes"]["r2>server"]["collided"] > 0
+        r1.write(b"clear")  # alone on the air: intact
+        assert read_exactly(s, 5) == b"clear"
+
+
+def test_without_collisions_a_medium_delivers_both_intact(bench_panel):
+    tp = bench_panel(RADIO.format(collisions="false"))
+    with serial.Serial(tp.port("radio.server")) as s, serial.Serial(tp.port("radio.r1")) as r1, \
+            serial.Serial(tp.port("radio.r2")) as r2:
+        r1.write(b"A" * 20)
+        r2.write(b"B" * 20)
+        heard = read_exactly(s, 40)
+    assert sorted(heard) == sorted(b"A" * 20 + b"B" * 20)

@@ -174,7 +174,7 @@ CASES = [
      "programs, world)"),
     ("unknown-field", f"wires:\n  console:\n    bauds: 9600\n    {PTY_PAIR}\n",
      "wiring.yaml:3: wires.console.bauds: unknown field (expected one of: baud, bytesize, "
-     "parity, stopbits, pacing, strict_line, medium, protocol, faults, ends)"),
+     "parity, stopbits, pacing, strict_line, medium, collisions, protocol, faults, ends)"),
     ("unknown-bench-field", "bench: {seeds: 1}\nwires: {}\n",
      "wiring.yaml:1: bench.seeds: unknown field (expected one of: run_dir, seed, grace)"),
     ("unknown-end-field", "wires:\n  w:\n    ends:\n      a: {kind: pty, speed: 1}\n"
@@ -313,6 +313,9 @@ CASES = [
      "'medium: true' for a shared bus)"),
     ("medium-one-end", "wires:\n  bus:\n    medium: on\n    ends: {a: {kind: pty}}\n",
      "wiring.yaml:2: wires.bus: a shared medium needs at least 2 ends, got 1"),
+    ("collisions-no-medium", "wires:\n  w:\n    collisions: true\n"
+                             "    ends: {a: {kind: pty}, b: {kind: pty}}\n",
+     "wiring.yaml:3: wires.w.collisions: collisions need a shared medium ('medium: true')"),
     # tcp-listen addresses
     ("tcp-duplicate", "wires:\n  a:\n    ends:\n      x: {kind: tcp-listen, port: 8101}\n"
                       "      y: {kind: pty}\n  b:\n    ends:\n      x: {kind: pty}\n"
