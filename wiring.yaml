@@ -2,6 +2,9 @@
 #
 #   base:    the Pioneer 3-DX emulator (ARCOS SIP); point an ARCOS client or the kinematic
 #            MCU at run/ports/base.mcu (9600 8N1), e.g. ARIA's -rp run/ports/base.mcu
+#   radio:   the 9600-baud pheromone radio channel, a shared medium (DLE frames): the
+#            pheromone server answers queries; run/ports/radio.robot is the robot MCU's
+#            modem, run/ports/radio.ground a ground station's
 #   console: an in-process echo emulator; talk to it on run/ports/console.user, e.g.
 #            python -m serial.tools.miniterm run/ports/console.user 9600
 #   loop:    a supervised echo program on end a; end b is yours (run/ports/loop.b).
@@ -16,6 +19,14 @@ wires:
     ends:
       robot: {kind: internal}
       mcu: {kind: pty}
+  radio:
+    baud: 9600
+    medium: true
+    protocol: radio
+    ends:
+      server: {kind: pty}
+      robot: {kind: pty}
+      ground: {kind: pty}
   console:
     baud: 9600
     ends:
@@ -38,6 +49,12 @@ emulators:
     options: {upper: true}
 
 programs:
+  pheromone-server:
+    # maps/straight.txt's trail is 3 cells of peak 100: its centre line reads ~27500,
+    # so scale 150 puts it near 183 and keeps the gradient across the trail unsaturated
+    cmd: [python, -m, ground.pheromone_server, --port, "{ports.radio.server}",
+          --map, maps/straight.txt, --scale, "150"]
+    restart: on-failure
   loop-echo:
     cmd: [python, -m, tests.programs.echo, --port, "{ports.loop.a}"]
     restart: on-failure

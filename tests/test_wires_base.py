@@ -239,5 +239,5 @@ def test_registry_rows() -> None:
 
 
 def test_registry_unknown_lists_known() -> None:
-    with pytest.raises(KeyError, match=r"unknown protocol 'nope' \(known: arcos, raw\)"):
+    with pytest.raises(KeyError, match=r"unknown protocol 'nope' \(known: arcos, radio, raw\)"):
         registry.get("nope")

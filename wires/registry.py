@@ -10,7 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from wires import arcos, raw
+from wires import arcos, dle, radio, raw
 from wires.base import Decoder
 
 
@@ -36,6 +36,13 @@ PROTOCOLS: dict[str, ProtocolInfo] = {
         description="Pioneer ARCOS SIP protocol",
         decoder=arcos.PacketDecoder,
         annotate=arcos.annotate,
+    ),
+    "radio": ProtocolInfo(
+        name="radio",
+        description="PRA radio link: DLE frames (10 02 10 10 ... 10 03) carrying pheromone "
+                    "queries and ground commands",
+        decoder=dle.DleDecoder,
+        annotate=radio.annotate,
     ),
 }
 

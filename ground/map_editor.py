@@ -1,0 +1,571 @@
+"""The map editor (thesis Annex B3): create pheromone maps, draw trails and walls, look at them.
+
+``python -m ground.map_editor <command> ...``::
+
+    new    MAP --size N [--cell MM] [--force]          an empty N x N map
+    draw   MAP --polyline P | --arc A | --s-curve S     a pheromone trail along a path (mm)
+               [--width CELLS] [--peak 1..127] [--profile linear|flat|gauss] [--cell MM]
+    wall   MAP --rect R | --polyline P [--cell MM]      wall cells (0xFF)
+    render MAP --out PNG [--trajectory FILE] [--start X,Y,TH] [--dpi N] [--cell MM]
+    show   MAP [--width COLUMNS]                        the map as ASCII
+
+A map file stores only the cell values (:mod:`ground.pheromap`), so the cell size is an
+option of every command that works in mm (default 200 mm, the thesis's ``a``). Trail and
+wall geometry is in :mod:`ground.trails`. Errors (bad arguments, invalid map files) print a
+message and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import functools
+import itertools
+import json
+import math
+import os
+import shutil
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from bench.errors import BenchError
+from ground import trails
+from ground.pheromap import (CELL_MM, MAX_PHEROMONE, RESERVED, WALL, MapError, PheroMap,
+                             cell_at, cell_centre, load_map, save_map)
+from wires.arcos import PacketDecoder
+from wires.arcos_server import TH_UNITS_PER_TURN, Sip, decode_server
+from wires.base import FrameError
+
+PROG = "python -m ground.map_editor"
+#: Options whose value may start with '-' (a negative coordinate).
+PATH_OPTIONS = ("--polyline", "--arc", "--s-curve", "--rect", "--start")
+SHOW_CHARS = " .:*#"           # 0, then four equal bands of 1..127
+SHOW_WALL, SHOW_RESERVED = "X", "?"
+FIGURE_INCHES = (8.0, 7.0)
+WALL_RGB = (0.80, 0.15, 0.10)
+RESERVED_RGB = (0.20, 0.40, 0.90)
+ODOMETRY_BITS = 15             # ARIA keeps 15 bits of the SIP's XPOS/YPOS (ArRobot.cpp:5229)
+_ODOMETRY_MASK = (1 << ODOMETRY_BITS) - 1
+
+
+class EditorError(BenchError):
+    """An editing request that cannot be carried out (e.g. a trail outside the map)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Trajectory:
+    """A robot's path in mm (map frame); ``th`` in degrees, NaN when unknown."""
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    th: np.ndarray
+
+
+# -- argument values --------------------------------------------------------------------------
+
+def _numbers(text: str, count: int, grammar: str) -> list[float]:
+    """``count`` comma-separated numbers, else an argparse error restating ``grammar``."""
+    parts = text.split(",")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        values = []
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected {grammar!r}, got {text!r}")
+    return values
+
+
+def points_arg(text: str) -> list[tuple[float, float]]:
+    """``"x1,y1 x2,y2 ..."`` (mm; at least two points, spaces or ';' between them)."""
+    grammar = "x1,y1 x2,y2 ... (mm)"
+    points = [tuple(_numbers(p, 2, grammar)) for p in text.replace(";", " ").split()]
+    if len(points) < 2:
+        raise argparse.ArgumentTypeError(f"expected at least two points {grammar!r}, "
+                                         f"got {text!r}")
+    if any(a == b for a, b in itertools.pairwise(points)):
+        raise argparse.ArgumentTypeError(f"consecutive points are equal in {text!r}")
+    return points  # type: ignore[return-value]
+
+
+def arc_arg(text: str) -> list[float]:
+    """``"cx,cy,r,start_deg,end_deg"``: positive radius, distinct angles."""
+    cx, cy, r, start, end = _numbers(text, 5, "cx,cy,r,start_deg,end_deg")
+    if r <= 0 or start == end:
+        raise argparse.ArgumentTypeError(
+            f"an arc needs a positive radius and distinct angles, got {text!r}")
+    return [cx, cy, r, start, end]
+
+
+def s_curve_arg(text: str) -> list[float]:
+    """``"x0,y0,length,amplitude,heading_deg"``: positive length."""
+    values = _numbers(text, 5, "x0,y0,length,amplitude,heading_deg")
+    if values[2] <= 0:
+        raise argparse.ArgumentTypeError(f"an S curve needs a positive length, got {text!r}")
+    return values
+
+
+def rect_arg(text: str) -> list[float]:
+    """``"x1,y1,x2,y2"``: two opposite corners (mm)."""
+    return _numbers(text, 4, "x1,y1,x2,y2")
+
+
+def pose_arg(text: str) -> list[float]:
+    """``"x,y,th_deg"``: a pose in mm and degrees."""
+    return _numbers(text, 3, "x,y,th_deg")
+
+
+def _ranged_int(low: int, high: int | None) -> Callable[[str], int]:
+    """An argparse type: an integer in ``low..high`` (no upper bound when ``high`` is None)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < low or (high is not None and value > high):
+            bound = f"{low}..{high}" if high is not None else f">= {low}"
+            raise argparse.ArgumentTypeError(f"{value} is outside {bound}")
+        return value
+    return parse
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text} is not a positive number")
+    return value
+
+
+# -- map helpers ------------------------------------------------------------------------------
+
+def centres(pmap: PheroMap) -> tuple[np.ndarray, np.ndarray]:
+    """Arrays ``(x, y)`` of every cell centre in mm, indexed ``[row, col]``."""
+    rows, cols = np.indices((pmap.size, pmap.size))
+    x, y = cell_centre(pmap, rows, cols)  # type: ignore[arg-type]
+    return np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+
+
+def extent_m(pmap: PheroMap) -> tuple[float, float, float, float]:
+    """(left, right, bottom, top) of the map's outer cell edges, in metres."""
+    half = pmap.cell / 2
+    left, top = cell_centre(pmap, 0, 0)
+    right, bottom = cell_centre(pmap, pmap.size - 1, pmap.size - 1)
+    return ((left - half) / 1000, (right + half) / 1000,
+            (bottom - half) / 1000, (top + half) / 1000)
+
+
+def path_from(args: argparse.Namespace) -> np.ndarray:
+    """The path of a ``draw`` or ``wall`` command, sampled in mm."""
+    if args.polyline is not None:
+        return trails.polyline(args.polyline)
+    if getattr(args, "arc", None) is not None:
+        return trails.arc(*args.arc, cell=args.cell)
+    return trails.s_curve(*args.s_curve, cell=args.cell)
+
+
+def draw_trail(pmap: PheroMap, path: np.ndarray, width: int, peak: int,
+               profile: trails.Profile) -> tuple[int, int]:
+    """Lay a trail over ``pmap`` in place; return (cells of the trail, reserved cells kept)."""
+    x, y = centres(pmap)
+    trail = trails.trail_values(path, x, y, width, pmap.cell, peak, profile)
+    lit = trail > 0
+    if not lit.any():
+        raise EditorError("the trail lies outside the map: no cell drawn")
+    pmap.values = trails.merge_trail(pmap.values, trail)
+    return int(lit.sum()), int((lit & (pmap.values >= RESERVED)).sum())
+
+
+def wall_line_mask(pmap: PheroMap, path: np.ndarray) -> np.ndarray:
+    """Mask of the cells the wall line ``path`` passes through."""
+    mask = np.zeros(pmap.values.shape, dtype=bool)
+    for row, col in trails.line_cells(path, functools.partial(cell_at, pmap), pmap.cell):
+        mask[row, col] = True
+    return mask
+
+
+def draw_walls(pmap: PheroMap, mask: np.ndarray) -> int:
+    """Make the cells of ``mask`` walls in place; return how many."""
+    if not mask.any():
+        raise EditorError("the wall lies outside the map: no cell drawn")
+    pmap.values = trails.set_walls(pmap.values, mask)
+    return int(mask.sum())
+
+
+def describe_map(pmap: PheroMap) -> str:
+    """``50 x 50 cells of 200 mm (10 m x 10 m)``."""
+    side = pmap.size * pmap.cell / 1000
+    return f"{pmap.size} x {pmap.size} cells of {pmap.cell:g} mm ({side:g} m x {side:g} m)"
+
+
+# -- show -------------------------------------------------------------------------------------
+
+def cell_char(value: int) -> str:
+    """The character of one value: ' ' empty, '.', ':', '*', '#' by intensity, 'X' wall,
+    '?' another reserved value."""
+    if value == WALL:
+        return SHOW_WALL
+    if value >= RESERVED:
+        return SHOW_RESERVED
+    if value == 0:
+        return SHOW_CHARS[0]
+    return SHOW_CHARS[1 + (value - 1) * 4 // MAX_PHEROMONE]
+
+
+def block_values(values: np.ndarray, k: int) -> np.ndarray:
+    """Each ``k x k`` block reduced to one value: a wall if it has one, else another
+    reserved value if it has one, else its strongest pheromone."""
+    n = values.shape[0]
+    m = -(-n // k)
+    padded = np.zeros((m * k, m * k), dtype=np.int16)
+    padded[:n, :n] = values
+    blocks = padded.reshape(m, k, m, k).swapaxes(1, 2).reshape(m, m, k * k)
+    trail = np.where(blocks < RESERVED, blocks, 0).max(axis=2)
+    reserved = np.where(blocks >= RESERVED, blocks, 0)
+    return np.where((reserved == WALL).any(axis=2), WALL,
+                    np.where(reserved.any(axis=2), reserved.max(axis=2), trail))
+
+
+def show_lines(pmap: PheroMap, columns: int) -> list[str]:
+    """The map as text at most ``columns`` wide: a header and the grid in a frame; when the
+    map is wider than the frame, each character stands for a block of k x k cells."""
+    inner = columns - 2
+    if inner < 1:
+        raise EditorError(f"--width {columns} leaves no room for the map")
+    k = -(-pmap.size // inner)
+    grid = block_values(pmap.values, k) if k > 1 else pmap.values
+    scale = "1 char = 1 cell" if k == 1 else f"1 char = {k} x {k} cells"
+    rule = "+" + "-" * grid.shape[1] + "+"
+    body = ["|" + "".join(cell_char(int(v)) for v in row) + "|" for row in grid.tolist()]
+    return [f"{describe_map(pmap)}; {scale}", rule, *body, rule]
+
+
+# -- trajectories -----------------------------------------------------------------------------
+
+def load_trajectory(path: str) -> Trajectory:
+    """A trajectory from a bench capture (``.jsonl``) or a CSV file (``t,x,y[,th]``)."""
+    try:
+        with open(path, encoding="utf-8", newline="") as f:
+            lines = f.read().splitlines()
+    except OSError as e:
+        raise EditorError(f"{path}: cannot read: {e.strerror or e}") from None
+    if path.endswith(".jsonl"):
+        return trajectory_from_capture(lines, path)
+    return trajectory_from_csv(lines, path)
+
+
+def trajectory_from_csv(lines: Sequence[str], source: str) -> Trajectory:
+    """Rows of a CSV with a header naming ``x`` and ``y`` (mm) and optionally ``t`` (s) and
+    ``th`` (degrees)."""
+    reader = csv.DictReader(lines)
+    names = [n.strip() for n in reader.fieldnames or []]
+    missing = [n for n in ("x", "y") if n not in names]
+    if missing:
+        raise EditorError(f"{source}:1: the header lacks column(s) {', '.join(missing)} "
+                          f"(expected t,x,y[,th])")
+    reader.fieldnames = names
+    rows: list[tuple[float, float, float, float]] = []
+    for line_no, row in enumerate(reader, start=2):
+        try:
+            rows.append(tuple(float(row[n]) if row.get(n) not in (None, "") else math.nan
+                              for n in ("t", "x", "y", "th")))  # type: ignore[arg-type]
+        except ValueError:
+            raise EditorError(f"{source}:{line_no}: not a number in {row}") from None
+    return _trajectory(rows, source)
+
+
+def _unwrap(raw: int, previous: int | None, last: int) -> int:
+    """Odometry from the SIP's 16-bit XPOS/YPOS as ARIA reads it: 15 bits, signed at the
+    first packet, then accumulated by the wrapped difference."""
+    span = 1 << ODOMETRY_BITS
+    value = raw & _ODOMETRY_MASK
+    if previous is None:
+        return value - span if value >= span // 2 else value
+    delta = (value - previous + span // 2) % span - span // 2
+    return last + delta
+
+
+def _bursts(lines: Sequence[str], source: str) -> list[tuple[float, str, bytes]]:
+    """(t, sender, bytes) of each burst sent on the wire (``"from"`` lines)."""
+    bursts = []
+    for line_no, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+            if "from" in record and "hex" in record:
+                bursts.append((float(record["t"]), str(record["from"]),
+                               bytes.fromhex(record["hex"])))
+        except (ValueError, TypeError, KeyError) as e:
+            raise EditorError(f"{source}:{line_no}: not a capture line: {e}") from None
+    return bursts
+
+
+def trajectory_from_capture(lines: Sequence[str], source: str) -> Trajectory:
+    """The odometry of every SIP in an ARCOS capture, whichever end sent them."""
+    decoders: dict[str, PacketDecoder] = {}
+    rows: list[tuple[float, float, float, float]] = []
+    raw: tuple[int, int] | None = None  # the last SIP's XPOS, YPOS (15 bits)
+    x = y = 0
+    for t, sender, data in _bursts(lines, source):
+        decoder = decoders.setdefault(sender, PacketDecoder())
+        decoder.feed(data)
+        for packet in decoder.frames():
+            try:
+                frame = decode_server(packet)
+            except FrameError:
+                continue
+            if not isinstance(frame, Sip):
+                continue
+            x = _unwrap(frame.x, None if raw is None else raw[0], x)
+            y = _unwrap(frame.y, None if raw is None else raw[1], y)
+            raw = (frame.x & _ODOMETRY_MASK, frame.y & _ODOMETRY_MASK)
+            rows.append((t, float(x), float(y), frame.th * 360 / TH_UNITS_PER_TURN))
+    return _trajectory(rows, source, what="SIP")
+
+
+def _trajectory(rows: list[tuple[float, float, float, float]], source: str,
+                what: str = "row") -> Trajectory:
+    if not rows:
+        raise EditorError(f"{source}: no {what} with a position")
+    t, x, y, th = (np.array(c, dtype=float) for c in zip(*rows))
+    return Trajectory(t, x, y, th)
+
+
+def place(traj: Trajectory, start: Sequence[float]) -> Trajectory:
+    """``traj`` moved so that its frame's origin is the pose ``start`` (x, y mm, th deg)
+    on the map: odometry begins at (0, 0, 0) wherever the robot was put."""
+    sx, sy, sth = start
+    c, s = math.cos(math.radians(sth)), math.sin(math.radians(sth))
+    return Trajectory(traj.t, sx + c * traj.x - s * traj.y, sy + s * traj.x + c * traj.y,
+                      traj.th + sth)
+
+
+# -- render -----------------------------------------------------------------------------------
+
+def map_rgb(values: np.ndarray) -> np.ndarray:
+    """An (N, N, 3) image: white for 0, darker grey for stronger pheromone (black = 127),
+    walls and other reserved cells in their colours."""
+    grey = 1.0 - np.minimum(values, MAX_PHEROMONE).astype(float) / MAX_PHEROMONE
+    rgb = np.repeat(grey[:, :, None], 3, axis=2)
+    rgb[(values >= RESERVED) & (values != WALL)] = RESERVED_RGB
+    rgb[values == WALL] = WALL_RGB
+    return rgb
+
+
+def render_png(pmap: PheroMap, out: str, title: str, trajectory: Trajectory | None = None,
+               dpi: int = 100) -> None:
+    """Draw the map (and a trajectory) into a PNG of ``FIGURE_INCHES`` x ``dpi`` pixels."""
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
+
+    fig = Figure(figsize=FIGURE_INCHES, dpi=dpi)
+    ax = fig.add_subplot()
+    left, right, bottom, top = extent_m(pmap)
+    ax.imshow(map_rgb(pmap.values), extent=(left, right, bottom, top), origin="upper",
+              interpolation="nearest")
+    fig.colorbar(ScalarMappable(Normalize(0, MAX_PHEROMONE), cmap="Greys"), ax=ax,
+                 label="pheromone intensity")
+    ax.plot([0], [0], marker="+", color="tab:green", markersize=10, linestyle="none")
+    handles = []
+    if (pmap.values == WALL).any():
+        handles.append(Patch(color=WALL_RGB, label="wall"))
+    if ((pmap.values >= RESERVED) & (pmap.values != WALL)).any():
+        handles.append(Patch(color=RESERVED_RGB, label="reserved"))
+    if trajectory is not None:
+        handles.extend(_plot_trajectory(ax, trajectory))
+        left, right, bottom, top = _grown((left, right, bottom, top), trajectory)
+    ax.set_xlim(left, right)
+    ax.set_ylim(bottom, top)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title)
+    if handles:
+        ax.legend(handles=handles, loc="upper right", fontsize="small")
+    fig.savefig(out, dpi=dpi, format="png")
+
+
+def _plot_trajectory(ax, traj: Trajectory) -> list:
+    """Plot the trajectory in metres, its start marked; return the legend handles."""
+    x, y = traj.x / 1000, traj.y / 1000
+    line, = ax.plot(x, y, color="tab:blue", linewidth=1.2, label="trajectory")
+    start, = ax.plot(x[:1], y[:1], marker="o", color="tab:blue", linestyle="none",
+                     label="start")
+    return [line, start]
+
+
+def _grown(limits: tuple[float, float, float, float], traj: Trajectory
+           ) -> tuple[float, float, float, float]:
+    """The plot limits (metres) grown to include the trajectory."""
+    left, right, bottom, top = limits
+    x, y = traj.x / 1000, traj.y / 1000
+    return (min(left, float(x.min())), max(right, float(x.max())),
+            min(bottom, float(y.min())), max(top, float(y.max())))
+
+
+# -- commands ---------------------------------------------------------------------------------
+
+def cmd_new(args: argparse.Namespace) -> int:
+    if os.path.exists(args.map) and not args.force:
+        raise EditorError(f"{args.map} exists (use --force to overwrite it)")
+    pmap = PheroMap(args.size, args.cell)
+    save_map(pmap, args.map)
+    print(f"{args.map}: new map, {describe_map(pmap)}")
+    return 0
+
+
+def cmd_draw(args: argparse.Namespace) -> int:
+    pmap = load_map(args.map, args.cell)
+    cells, kept = draw_trail(pmap, path_from(args), args.width, args.peak, args.profile)
+    save_map(pmap, args.map)
+    note = f", {kept} reserved cell(s) kept" if kept else ""
+    print(f"{args.map}: trail {args.width} cells wide ({args.profile}, peak {args.peak}): "
+          f"{cells} cells{note}")
+    return 0
+
+
+def cmd_wall(args: argparse.Namespace) -> int:
+    pmap = load_map(args.map, args.cell)
+    x, y = centres(pmap)
+    if args.rect is not None:
+        mask = trails.rect_cells(*args.rect, x, y)
+    else:
+        mask = wall_line_mask(pmap, trails.polyline(args.polyline))
+    cells = draw_walls(pmap, mask)
+    save_map(pmap, args.map)
+    print(f"{args.map}: {cells} wall cells")
+    return 0
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    pmap = load_map(args.map, args.cell)
+    traj = None
+    if args.trajectory is not None:
+        traj = place(load_trajectory(args.trajectory), args.start)
+    title = f"{os.path.basename(args.map)}: {pmap.size} x {pmap.size} cells of {pmap.cell:g} mm"
+    render_png(pmap, args.out, title, traj, args.dpi)
+    print(f"{args.out}: {int(FIGURE_INCHES[0] * args.dpi)} x "
+          f"{int(FIGURE_INCHES[1] * args.dpi)} px")
+    return 0
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    pmap = load_map(args.map, args.cell)
+    columns = args.width or shutil.get_terminal_size((80, 24)).columns
+    print("\n".join(show_lines(pmap, columns)))
+    return 0
+
+
+# -- parser -----------------------------------------------------------------------------------
+
+def _add_cell(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cell", type=positive_float, default=CELL_MM, metavar="MM",
+                   help=f"cell side in mm (default {CELL_MM:g})")
+
+
+def _add_polyline(group: argparse._MutuallyExclusiveGroup) -> None:
+    group.add_argument("--polyline", type=points_arg, metavar='"X1,Y1 X2,Y2 ..."',
+                       help="straight segments through the points (mm)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    new = sub.add_parser("new", help="create an empty map")
+    new.add_argument("map")
+    new.add_argument("--size", type=_ranged_int(1, None), required=True, metavar="N",
+                     help="cells per side")
+    new.add_argument("--force", action="store_true", help="overwrite an existing file")
+    _add_cell(new)
+    new.set_defaults(func=cmd_new)
+
+    draw = sub.add_parser("draw", help="draw a pheromone trail along a path")
+    draw.add_argument("map")
+    shape = draw.add_mutually_exclusive_group(required=True)
+    _add_polyline(shape)
+    shape.add_argument("--arc", type=arc_arg, metavar='"CX,CY,R,START,END"',
+                       help="circular arc, angles in degrees from +x, CCW if END > START")
+    shape.add_argument("--s-curve", type=s_curve_arg, metavar='"X0,Y0,LENGTH,AMPL,HEADING"',
+                       help="an S bend of LENGTH along HEADING (degrees) ending AMPL to the left")
+    draw.add_argument("--width", type=_ranged_int(1, None), default=4, metavar="CELLS",
+                      help="trail width in cells (default 4)")
+    draw.add_argument("--peak", type=_ranged_int(1, MAX_PHEROMONE), default=100,
+                      help="intensity on the centre line, 1..127 (default 100)")
+    draw.add_argument("--profile", choices=trails.PROFILES, default="linear",
+                      help="intensity across the trail (default linear)")
+    _add_cell(draw)
+    draw.set_defaults(func=cmd_draw)
+
+    wall = sub.add_parser("wall", help="mark wall cells (0xFF)")
+    wall.add_argument("map")
+    where = wall.add_mutually_exclusive_group(required=True)
+    where.add_argument("--rect", type=rect_arg, metavar='"X1,Y1,X2,Y2"',
+                       help="the cells whose centres lie in the rectangle (mm)")
+    _add_polyline(where)
+    _add_cell(wall)
+    wall.set_defaults(func=cmd_wall)
+
+    render = sub.add_parser("render", help="draw the map into a PNG")
+    render.add_argument("map")
+    render.add_argument("--out", required=True, metavar="PNG")
+    render.add_argument("--trajectory", metavar="FILE",
+                        help="overlay: capture/<wire>.jsonl of an ARCOS wire or CSV t,x,y[,th]")
+    render.add_argument("--start", type=pose_arg, default=[0.0, 0.0, 0.0],
+                        metavar='"X,Y,TH"', help="the trajectory's origin on the map "
+                        "(mm, mm, degrees; default 0,0,0)")
+    render.add_argument("--dpi", type=_ranged_int(10, 1000), default=100,
+                        help=f"pixels per inch of the {FIGURE_INCHES[0]:g} x "
+                        f"{FIGURE_INCHES[1]:g} in figure (default 100)")
+    _add_cell(render)
+    render.set_defaults(func=cmd_render)
+
+    show = sub.add_parser("show", help="print the map as ASCII")
+    show.add_argument("map")
+    show.add_argument("--width", type=_ranged_int(3, None), default=None, metavar="COLUMNS",
+                      help="at most this many columns (default: the terminal's width)")
+    _add_cell(show)
+    show.set_defaults(func=cmd_show)
+    return p
+
+
+def join_path_values(argv: Sequence[str]) -> list[str]:
+    """``--arc -1000,0,...`` as ``--arc=-1000,0,...``: argparse would take a value that
+    starts with '-' for an option."""
+    out: list[str] = []
+    args = list(argv)
+    i = 0
+    while i < len(args):
+        if args[i] in PATH_OPTIONS and i + 1 < len(args):
+            out.append(f"{args[i]}={args[i + 1]}")
+            i += 2
+        else:
+            out.append(args[i])
+            i += 1
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(join_path_values(sys.argv[1:] if argv is None else argv))
+    try:
+        return args.func(args)
+    except MapError as e:
+        print(e, file=sys.stderr)
+    except (EditorError, ValueError) as e:
+        print(f"map_editor: {e}", file=sys.stderr)
+    except OSError as e:
+        print(f"map_editor: {e.filename or ''}: {e.strerror or e}", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,263 @@
+"""The pheromone server (thesis 5.3.1.2, Annex B1) on one serial port or pyserial URL.
+
+    python -m ground.pheromone_server --port PORT|URL --map map.txt [--sigma 680]
+        [--aperture 380] [--cell 200] [--fit scale|thesis] [--scale S|auto] [--baud 9600]
+        [--evaporation TAU] [--deposit D] [--impl fast|reference] [-v]
+
+It reads DLE frames (:mod:`wires.dle`) from the radio, decodes each payload with
+:mod:`wires.radio`, and answers every :class:`~wires.radio.PheromoneQuery`, from any robot
+id, with a :class:`~wires.radio.PheromoneReply` carrying the two antenna bytes (thesis main
+loop, L8600-8630: ``parse_buffer``, ``locate``, ``compute_pheromone``, ``make_packet``,
+``send_packet``). Other messages on the shared radio are for robots and are ignored.
+
+Two parts: :class:`PheromoneService`, pure (payload in, reply bytes out, counters), and a
+thin I/O loop, :func:`serve`. ``SIGTERM`` or Ctrl-C ends the loop; a one-line summary of
+the counters is logged on exit. Logging goes to stderr: one line at start, one per query
+with ``-v``, the summary at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+from dataclasses import dataclass, field
+from types import FrameType
+from typing import Protocol
+
+import serial
+
+from bench.clock import Clock, MonotonicClock
+from bench.errors import BenchError
+from ground.pheromap import CELL_MM, PheroMap, load_map
+from ground.pheromone import (DEFAULT_APERTURE, DEFAULT_SIGMA, IMPLEMENTATIONS, Compute, Grid,
+                              check_parameters, implementation)
+from ground.pheromone.field import FIT_RULES, Fit, PheromoneField, auto_scale, make_fit
+from wires import radio
+from wires.base import FrameError
+from wires.dle import DleDecoder
+
+log = logging.getLogger("pheromone_server")
+
+READ_TIMEOUT = 0.1  # s: how often the loop looks at the stop flag when the radio is quiet
+
+
+@dataclass
+class Counters:
+    """What the service has seen; the DLE decoder counts the frame errors (:func:`summary`).
+
+    queries: queries answered; ignored: well-formed messages for robots; unknown: unknown
+    opcodes; malformed: frames whose payload :func:`wires.radio.decode_message` rejected.
+    """
+
+    queries: int = 0
+    ignored: int = 0
+    unknown: int = 0
+    malformed: int = 0
+    robots: set[int] = field(default_factory=set)
+
+
+@dataclass
+class Settings:
+    """The computation's parameters."""
+
+    sigma: float = DEFAULT_SIGMA
+    aperture: float = DEFAULT_APERTURE
+    impl: str = "fast"
+    fit: str = "scale"
+    scale: float | None = None  # None: auto_scale
+
+
+class PheromoneService:
+    """Map + parameters → reply bytes for each received payload (no I/O)."""
+
+    def __init__(self, pmap: PheroMap, settings: Settings | None = None,
+                 field: PheromoneField | None = None, clock: Clock | None = None) -> None:
+        self.settings = settings or Settings()
+        self.map = pmap
+        self.field = field
+        self.clock = clock or MonotonicClock()
+        check_parameters(pmap, self.settings.sigma, self.settings.aperture)
+        self.compute: Compute = implementation(self.settings.impl)
+        self.scale = self.settings.scale
+        if self.settings.fit == "scale" and self.scale is None:
+            self.scale = auto_scale(pmap, self.settings.sigma, self.settings.aperture)
+        self.fit: Fit = make_fit(self.settings.fit, self.scale or 1.0)
+        self.counters = Counters()
+
+    def grid(self, now: float) -> Grid:
+        """What the computation reads at ``now``: the map, or the evolving field's snapshot."""
+        return self.map if self.field is None else self.field.snapshot(now)
+
+    def handle(self, payload: bytes) -> bytes | None:
+        """The framed reply to one received payload, or ``None`` when there is none."""
+        try:
+            message = radio.decode_message(payload)
+        except FrameError as e:
+            self.counters.malformed += 1
+            log.debug("malformed payload %s: %s", payload.hex(" "), e)
+            return None
+        if isinstance(message, radio.PheromoneQuery):
+            return radio.frame(self.answer(message))
+        if isinstance(message, radio.UnknownMessage):
+            self.counters.unknown += 1
+            log.debug("unknown opcode: %s", payload.hex(" "))
+        else:
+            self.counters.ignored += 1
+        return None
+
+    def answer(self, query: radio.PheromoneQuery) -> radio.PheromoneReply:
+        """The reply to a query; the robot's deposit, if any, comes after the reading."""
+        started = self.clock.now()
+        s = self.settings
+        levels = self.compute(self.grid(started), query.x, query.y, query.phi, s.sigma,
+                              s.aperture)
+        reply = radio.PheromoneReply(query.rid, self.fit(levels.left), self.fit(levels.right),
+                                     opcode=query.opcode | radio.REPLY_BIT)  # OPCODE|0x80
+        if self.field is not None:
+            self.field.deposit(query.x, query.y, started)
+        self.counters.queries += 1
+        self.counters.robots.add(query.rid)
+        log.debug("query rid=%d x=%d y=%d phi=%d -> PL=%.3f PR=%.3f bytes %d %d (%.2f ms)",
+                  query.rid, query.x, query.y, query.phi, levels.left, levels.right,
+                  reply.left, reply.right, (self.clock.now() - started) * 1e3)
+        return reply
+
+
+class Port(Protocol):
+    """The part of a pyserial port the loop uses."""
+
+    in_waiting: int
+
+    def read(self, size: int = 1) -> bytes: ...
+
+    def write(self, data: bytes) -> int | None: ...
+
+
+class StopFlag:
+    """A flag set by SIGTERM/SIGINT; the loop looks at it between reads."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.requested = True
+
+
+def serve(port: Port, service: PheromoneService, stop: StopFlag,
+          decoder: DleDecoder | None = None) -> DleDecoder:
+    """Answer frames from ``port`` until ``stop`` is requested; return the decoder."""
+    decoder = decoder or DleDecoder()
+    while not stop.requested:
+        data = port.read(max(1, port.in_waiting))
+        if not data:
+            continue
+        decoder.feed(data)
+        for frame in decoder.frames():
+            reply = service.handle(frame.payload)
+            if reply is not None:
+                port.write(reply)
+    return decoder
+
+
+def summary(service: PheromoneService, decoder: DleDecoder) -> str:
+    """The one-line report printed on exit."""
+    c, d = service.counters, decoder.stats
+    return (f"{c.queries} queries from {len(c.robots)} robots, {c.ignored} ignored, "
+            f"{c.unknown} unknown opcodes, {c.malformed} malformed, {d.errors} frame errors "
+            f"({d.discarded_bytes} bytes discarded), {d.frames} frames")
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m ground.pheromone_server",
+                                description="Answer pheromone queries on a radio port.")
+    p.add_argument("--port", required=True, help="serial device path or pyserial URL")
+    p.add_argument("--map", required=True, help="map file (docs/map.md)")
+    p.add_argument("--sigma", type=float, default=DEFAULT_SIGMA,
+                   help="sensitivity radius σ, mm (default %(default)g)")
+    p.add_argument("--aperture", type=float, default=DEFAULT_APERTURE,
+                   help="distance b between the antennas, mm (default %(default)g)")
+    p.add_argument("--cell", type=float, default=CELL_MM,
+                   help="cell size, whole mm ≥ 100 (default %(default)g)")
+    p.add_argument("--fit", choices=FIT_RULES, default="scale",
+                   help="intensity to byte: scale (saturating) or thesis (mod 256)")
+    p.add_argument("--scale", default="auto",
+                   help="with --fit scale: intensity per byte unit, or auto (default): a "
+                        "trail's centre reads 200")
+    p.add_argument("--baud", type=int, default=9600)
+    p.add_argument("--evaporation", type=float, metavar="TAU",
+                   help="evaporation time constant τ, s (eq. 5.34; default: none)")
+    p.add_argument("--deposit", type=float, default=0.0, metavar="D",
+                   help="pheromone a query deposits on the robot's cell (default 0)")
+    p.add_argument("--impl", choices=IMPLEMENTATIONS, default="fast")
+    p.add_argument("-v", "--verbose", action="store_true", help="log every query")
+    return p.parse_args(argv)
+
+
+def scale_arg(text: str) -> float | None:
+    """``--scale``: ``auto`` → None, else a positive number."""
+    if text == "auto":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"--scale: expected a positive number or auto, not {text!r}") \
+            from None
+    if not value > 0:
+        raise ValueError(f"--scale: expected a positive number or auto, not {text!r}")
+    return value
+
+
+def build(args: argparse.Namespace, clock: Clock) -> PheromoneService:
+    """The service the command line describes (map loaded, parameters checked)."""
+    pmap = load_map(args.map, args.cell)
+    settings = Settings(args.sigma, args.aperture, args.impl, args.fit, scale_arg(args.scale))
+    evolving = args.evaporation is not None or args.deposit > 0
+    field = PheromoneField(pmap, clock, args.evaporation, args.deposit) if evolving else None
+    return PheromoneService(pmap, settings, field, clock)
+
+
+def describe(service: PheromoneService, port: str) -> str:
+    """The start-up line."""
+    s, m = service.settings, service.map
+    parts = [f"map {m.size}x{m.size} cells of {m.cell:g} mm", f"sigma {s.sigma:g} mm",
+             f"aperture {s.aperture:g} mm",
+             f"fit scale {service.scale:.4g}" if s.fit == "scale" else "fit thesis (mod 256)",
+             f"{s.impl} implementation"]
+    if service.field is not None:
+        tau = service.field.tau
+        parts.append(f"evaporation tau {tau:g} s" if tau else "no evaporation")
+        parts.append(f"deposit {service.field.deposit_amount:g}")
+    return f"serving {port}: {', '.join(parts)}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="pheromone_server: %(message)s", stream=sys.stderr)
+    clock = MonotonicClock()
+    try:
+        service = build(args, clock)
+        port = serial.serial_for_url(args.port, args.baud, timeout=READ_TIMEOUT)
+    except (BenchError, ValueError, serial.SerialException) as e:
+        log.error("%s", e)
+        return 1
+    stop = StopFlag()
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    log.info("%s", describe(service, args.port))
+    decoder = DleDecoder()
+    status = 0
+    with port:
+        try:
+            serve(port, service, stop, decoder)
+        except serial.SerialException as e:
+            log.error("%s: %s", args.port, e)
+            status = 1
+    log.info("%s", summary(service, decoder))
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())
