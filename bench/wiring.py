@@ -29,6 +29,7 @@ from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 from bench.config import (ENDPOINT_KINDS, RESTART_POLICIES, BenchSettings, EmulatorSpec,
                           EndSpec, FaultSettings, ProgramSpec, WireSpec, Wiring)
 from bench.errors import BenchError
+from bench.files import UnreadableFile, read_text
 from bench.line import BYTESIZES, PARITIES, STOPBITS, LineSettings
 from emulators.world import yaml_lines
 
@@ -598,15 +599,7 @@ def load_wiring(path: str | os.PathLike, *, emulator_kinds: Collection[str] | No
     """Read and validate the UTF-8 wiring file at ``path``. Raises WiringError."""
     source = os.fsdecode(path)
     try:
-        with open(path, "rb") as f:
-            data = f.read()
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as e:
-        where = data.count(b"\n", 0, e.start) + 1
-        raise WiringError([Problem(source, where, "(document)", f"not valid UTF-8 (byte "
-                                   f"0x{data[e.start]:02x} at offset {e.start})")]) from None
-    except (OSError, ValueError) as e:  # ValueError: a NUL in the path
-        reason = getattr(e, "strerror", None) or str(e)
-        raise WiringError([Problem(source, 1, "(document)", f"cannot read file: {reason}")]) \
-            from None
+        text = read_text(path)
+    except UnreadableFile as e:
+        raise WiringError([Problem(source, e.line or 1, "(document)", e.message)]) from None
     return parse_wiring(text, source, emulator_kinds=emulator_kinds, protocols=protocols)

@@ -28,6 +28,7 @@ import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from bench.errors import BenchError
+from bench.files import UnreadableFile, read_text
 from emulators import physics
 from emulators.physics import OdometryModel, Pose
 from emulators.robots import BODIES, RobotBody
@@ -656,15 +657,7 @@ def load_world_file(path: str | os.PathLike) -> World:
     """Read and validate the UTF-8 YAML world file at ``path``. Raises WorldError."""
     source = os.fsdecode(path)
     try:
-        with open(path, "rb") as f:
-            raw = f.read()
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise WorldError([WorldProblem(source, raw.count(b"\n", 0, e.start) + 1, "(document)",
-                                       f"not valid UTF-8 (byte 0x{raw[e.start]:02x} at "
-                                       f"offset {e.start})")]) from None
-    except (OSError, ValueError) as e:
-        reason = getattr(e, "strerror", None) or str(e)
-        raise WorldError([WorldProblem(source, None, "(document)",
-                                       f"cannot read file: {reason}")]) from None
+        text = read_text(path)
+    except UnreadableFile as e:
+        raise WorldError([WorldProblem(source, e.line, "(document)", e.message)]) from None
     return parse_world(text, source)
