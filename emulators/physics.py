@@ -25,9 +25,9 @@ __all__ = [
     "SONAR_MAX_RANGE", "SONAR_BEAM_WIDTH", "SONAR_RAYS", "SONAR_MAX_INCIDENCE", "SONAR_NOISE",
 ]
 
-#: ARIA ArSonarDevice's maximum range (research/arcos.md §6.3).
+#: ARIA ArSonarDevice's maximum range (src/ArSonarDevice.cpp:32).
 SONAR_MAX_RANGE = 5000.0
-#: Full beam width: MobileSim's sonar view is 30° (research/arcos.md §6.3).
+#: Full beam width: MobileSim's sonar view is 30° (PioneerRobotModels.world.inc:226).
 SONAR_BEAM_WIDTH = math.radians(30.0)
 #: Rays cast across the beam: offsets -15, -7.5, 0, 7.5, 15° for the default beam.
 SONAR_RAYS = 5

@@ -1,6 +1,6 @@
 """Pioneer 3-DX / PeopleBot emulator: the ARCOS interface of :mod:`emulators.pioneer.robot`.
 
-Connection states, as ARCOS runs them (Pioneer 2/3 manual; research/arcos.md §2):
+Connection states, as ARCOS runs them (Pioneer 2/3 manual; ARIA ``ArRobot::asyncConnectHandler``):
 
 ``wait``
     SYNC0 and SYNC1 are echoed; SYNC2 is answered with name, class and subclass and moves

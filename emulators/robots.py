@@ -4,8 +4,8 @@ Pure data, no behaviour. Lengths in mm, speeds in mm/s, angles in radians, excep
 sonar headings, which keep the degrees of the ARIA tables (``SonarUnit.th_deg``) so they can
 be compared with ``params/p3dx-sh.p`` line by line; ``SonarUnit.th`` gives radians.
 
-Sources (see ``research/arcos.md``): sonar tables §6.1/§6.2 (ARIA ``params/p3dx-sh.p:93-108``,
-``params/peoplebot-sh.p``), dimensions and conversion factors §4.3, limits §7.
+Sources: sonar tables from ARIA ``params/p3dx-sh.p:93-108`` and ``params/peoplebot-sh.p``;
+dimensions, conversion factors and limits from the same files and MobileSim's models.
 
 Wheel base: ARIA turns wheel speeds into a rotation rate with ``DiffConvFactor``,
 ``rot = (R - L) / 2 · DiffConvFactor`` (rad/s), so with thesis eq. 2.6 (``ω = (vR - vL)/b``)
@@ -65,7 +65,7 @@ def _units(rows: tuple[tuple[int, int, int, int], ...]) -> tuple[SonarUnit, ...]
     return tuple(SonarUnit(n, float(x), float(y), float(th)) for n, x, y, th in rows)
 
 
-# research/arcos.md §6.1 (ARIA params/p3dx-sh.p:93-108): 0-7 front array, 8-15 rear array.
+# ARIA params/p3dx-sh.p:93-108: 0-7 front array, 8-15 rear array.
 P3DX_SONAR = _units((
     (0, 69, 136, 90), (1, 114, 119, 50), (2, 148, 78, 30), (3, 166, 27, 10),
     (4, 166, -27, -10), (5, 148, -78, -30), (6, 114, -119, -50), (7, 69, -136, -90),
@@ -73,7 +73,7 @@ P3DX_SONAR = _units((
     (12, -255, 27, 170), (13, -237, 78, 150), (14, -203, 119, 130), (15, -157, 136, 90),
 ))
 
-# research/arcos.md §6.2 (ARIA params/peoplebot-sh.p): 0-15 as the P3-DX, 16-31 the upper ring.
+# ARIA params/peoplebot-sh.p: 0-15 as the P3-DX, 16-31 the upper ring.
 PEOPLEBOT_SONAR = P3DX_SONAR + _units((
     (16, -20, 136, 90), (17, 24, 119, 50), (18, 58, 78, 30), (19, 77, 27, 10),
     (20, 77, -27, -10), (21, 58, -78, -30), (22, 24, -119, -50), (23, -20, -136, -90),
@@ -82,8 +82,8 @@ PEOPLEBOT_SONAR = P3DX_SONAR + _units((
 ))
 
 # Accelerations: MobileSim's session defaults reported in CONFIG (TransAccel 300 mm/s²,
-# RotAccel 100 °/s², research §7). Wheel diameter 195 mm: the P3-DX drive wheel; the PeopleBot
-# shares the P3-DX drive (the research notes give no separate figure).
+# RotAccel 100 °/s², MobileSim EmulatePioneer.hh:78-100). Wheel diameter 195 mm: the P3-DX drive wheel; the PeopleBot
+# shares the P3-DX drive (no separate figure is published).
 P3DX = RobotBody(
     name="p3dx-sh", radius=250.0, width=425.0, length=511.0,
     wheel_base=2 / 0.0056, wheel_diameter=195.0,

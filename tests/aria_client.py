@@ -2,7 +2,7 @@
 
 Independent of ``wires.arcos`` on purpose: it frames, checks and parses packets with its
 own few lines (after ARIA's ArRobotPacketReceiver and ArRobotPacket::verifyCheckSum) and
-sends the literal command bytes listed in the ARCOS research notes. The sequence and
+sends the literal command bytes printed in the Pioneer manuals and sent by ARIA. The sequence and
 timeouts are ArRobot::asyncConnectHandler's: optional ``WMS2\\r``, a 200 ms flush, SYNC0..2
 each waiting 1000 ms for its reply (a SIP during sync -> CLOSE, then start over), 100 ms
 pause, OPEN(1), CONFIG(1) re-sent every 200 ms until a CONFIGpac or 1000 ms.

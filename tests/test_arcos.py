@@ -1,6 +1,6 @@
 """wires.arcos and wires.arcos_server: framing, resync, commands, server packets.
 
-Golden frames are literal bytes from research/arcos.md (§1.2 worked examples, §4.1 SIP);
+Golden frames are literal bytes from the Pioneer manuals' examples, ARIA and MobileSim traffic;
 the fuzz oracles use this file's own checksum, never the code under test.
 """
 
@@ -50,7 +50,7 @@ def packets_of(data: bytes) -> list[Packet]:
     return got
 
 
-# -- golden vectors (research §1.2) --------------------------------------------------------
+# -- golden vectors (manual examples, ARIA comInt/comStr frames) --------------------------------------------------------
 
 SYNC0, SYNC1, SYNC2 = h("FA FB 03 00 00 00"), h("FA FB 03 01 00 01"), h("FA FB 03 02 00 02")
 ENABLE1 = h("FA FB 06 04 3B 01 00 05 3B")
@@ -111,7 +111,7 @@ def test_p2os_short_seto() -> None:
 SYNC2_REPLY = h("FA FB 1D 02 4D 6F 62 69 6C 65 53 69 6D 00 50 69 6F 6E 65 65 72 00"
                 "70 33 64 78 2D 73 68 00 06 DA")
 
-# research §4.1: MobileSim-style SIP at rest, motors on, sonar on, 16 readings of 5000 mm
+# a MobileSim-style SIP at rest, motors on, sonar on, 16 readings of 5000 mm
 SIP_89 = h("""
 FA FB 56 32  00 00  00 00  00 00  00 00  00 00  82  00 00  00 00  1F 00  00  10
 00 88 13  01 88 13  02 88 13  03 88 13  04 88 13  05 88 13  06 88 13  07 88 13
@@ -597,7 +597,7 @@ def test_config_round_trips() -> None:
     assert all(getattr(default, name) is None for name in CONFIG_OPTIONAL)
     server_round_trip(default)
     server_round_trip(ConfigPac(**CONFIG_OPTIONAL))
-    # MobileSim's CONFIGpac is 129 bytes (research §5.1)
+    # MobileSim's CONFIGpac is 129 bytes (EmulatePioneer.cc:1186-1286)
     mobilesim = ConfigPac(serial_number="SIM", name="MobileSim", auto_baud=2)
     assert len(server_round_trip(mobilesim)) == 129
     with pytest.raises(EncodeError, match="is set but pdb_port is not"):

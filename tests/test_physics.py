@@ -240,7 +240,7 @@ def test_odometry_noise_is_seeded_and_scales_with_sqrt_distance():
 
 
 def test_bodies():
-    # research/arcos.md §6.1 / §6.2, §4.3.
+    # ARIA params/p3dx-sh.p and params/peoplebot-sh.p.
     assert len(P3DX.sonar) == 16 and len(PEOPLEBOT.sonar) == 32
     assert P3DX.sonar_unit(3) == SonarUnit(3, 166.0, 27.0, 10.0)
     assert PEOPLEBOT.sonar_unit(27) == SonarUnit(27, -290.0, -27.0, -170.0)

@@ -2,7 +2,7 @@
 
 The client (tests/aria_client.py) frames and checks packets with its own code and sends
 literal command bytes; the expected replies below are literal bytes from the ARCOS
-research notes, not computed by the emulator's codec.
+Pioneer manuals and MobileSim traffic, not computed by the emulator's codec.
 """
 
 import socket
@@ -15,7 +15,7 @@ from tests import aria_client as aria
 
 pytestmark = pytest.mark.timeout(60)
 
-# MobileSim's SYNC2 reply for "MobileSim", "Pioneer", "p3dx-sh" (research/arcos.md §1.2)
+# MobileSim's SYNC2 reply for "MobileSim", "Pioneer", "p3dx-sh" (MobileSim EmulatePioneer.cc:603-611)
 SYNC2_REPLY_MOBILESIM = bytes.fromhex(
     "FAFB1D024D6F62696C6553696D0050696F6E65657200703364782D73680006DA")
 HEAD_90 = bytes.fromhex("FAFB060C3B5A00663B")  # words 0x0C3B + 0x5A00 = 0x663B
