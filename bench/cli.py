@@ -8,12 +8,15 @@ import json
 import os
 import sys
 
+import yaml
+
 from bench.clock import MonotonicClock
 from bench.config import Wiring
 from bench.control import FAULT_FIELDS, request
 from bench.errors import BenchError
 from bench.panel import build_world
 from bench.runner import read_state, run_bench
+from bench.scenario import ScenarioError, check_bindings, parse_scenario
 from bench.sniff import capture_path, follow_lines, render
 from bench.wiring import WiringError, load_wiring
 from emulators.registry import KINDS as EMULATOR_KINDS
@@ -46,7 +49,10 @@ def cmd_up(args: argparse.Namespace) -> int:
 
 def cmd_check(args: argparse.Namespace) -> int:
     wiring = _load(args.wiring)
-    build_world(wiring)
+    world = build_world(wiring)
+    timeline = parse_scenario(list(wiring.scenario), wiring.source, wiring.scenario_lines)
+    sayers = {e.name: None for e in wiring.emulators.values() if e.kind == "voice"}
+    check_bindings(timeline, world, sayers, wiring.source, wiring.scenario_lines)
     print(f"{args.wiring}: ok: {len(wiring.wires)} wire(s), {len(wiring.emulators)} "
           f"emulator(s), {len(wiring.programs)} program(s)")
     return 0
@@ -91,6 +97,27 @@ def cmd_status(args: argparse.Namespace) -> int:
     return 0
 
 
+def _signal_value(text: str):
+    """``1`` -> 1, ``0.5`` -> 0.5, ``true`` -> True, anything else the text itself."""
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+    return value if type(value) in (int, float, bool) else text
+
+
+def cmd_io(args: argparse.Namespace) -> int:
+    if args.io_command == "set":
+        request(args.run_dir, {"op": "io_set", "name": args.name,
+                               "value": _signal_value(args.value)})
+        reply = request(args.run_dir, {"op": "io_get", "name": args.name})
+    else:
+        reply = request(args.run_dir, {"op": "io_get", "name": args.name})
+    for name, value in reply["signals"].items():
+        print(f"{name} = {json.dumps(value)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="prabench", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -128,6 +155,17 @@ def build_parser() -> argparse.ArgumentParser:
     status = sub.add_parser("status", help="counters of a running bench (JSON)")
     status.add_argument("run_dir", nargs="?", default=DEFAULT_RUN_DIR)
     status.set_defaults(func=cmd_status)
+
+    io = sub.add_parser("io", help="set or read the world's named signals (I/O inputs)")
+    io_sub = io.add_subparsers(dest="io_command", required=True)
+    io_set = io_sub.add_parser("set", help="set signal NAME to VALUE (1, 0.5, true, text)")
+    io_set.add_argument("name")
+    io_set.add_argument("value")
+    io_get = io_sub.add_parser("get", help="show one signal, or all of them")
+    io_get.add_argument("name", nargs="?")
+    for sp in (io_set, io_get):
+        sp.add_argument("--run-dir", default=DEFAULT_RUN_DIR)
+    io.set_defaults(func=cmd_io)
     return p
 
 
@@ -135,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (WiringError, WorldError) as e:
+    except (WiringError, WorldError, ScenarioError) as e:
         print(e, file=sys.stderr)
         return 2
     except BenchError as e:

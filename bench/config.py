@@ -113,3 +113,5 @@ class Wiring:
     programs: Mapping[str, ProgramSpec]
     world: Mapping[str, Any] = field(default_factory=dict)
     world_lines: Mapping[str, int] = field(default_factory=dict)  # "world.walls[0]" -> line
+    scenario: tuple[Any, ...] = ()  # timed events, plain data (checked by bench.scenario)
+    scenario_lines: Mapping[str, int] = field(default_factory=dict)  # "scenario[0].at" -> line

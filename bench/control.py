@@ -6,6 +6,8 @@ A Unix socket (never a network port), one JSON object per line each way::
     {"op": "fault", "wire": "w", "drop": 0.01, ...}    -> {"ok": true, "faults": {...}}
     {"op": "unplug", "wire": "w", "seconds": 2.0}      -> {"ok": true}
     {"op": "ports"}                                    -> {"ok": true, "ports": {...}}
+    {"op": "io_set", "name": "doorbell", "value": 1}   -> {"ok": true, "signals": {...}}
+    {"op": "io_get"} or {"op": "io_get", "name": "doorbell"} -> {"ok": true, "signals": {...}}
 
 A failed request answers ``{"ok": false, "error": "..."}``.
 """
@@ -54,7 +56,25 @@ def handle(panel: Panel, request: dict[str, Any],
     if op == "unplug":
         panel.unplug(str(request.get("wire")), float(request.get("seconds", 0)))
         return {"ok": True}
-    raise ControlError(f"unknown op {op!r} (expected status, ports, fault, unplug)")
+    if op == "io_set":
+        panel.set_signal(request.get("name"), request.get("value"))  # type: ignore[arg-type]
+        return {"ok": True, "signals": _plain(panel.signals())}
+    if op == "io_get":
+        signals = panel.signals()
+        name = request.get("name")
+        if name is not None and name not in signals:
+            raise ControlError(f"no signal named {name!r} (signals: "
+                               f"{', '.join(sorted(map(str, signals))) or 'none'})")
+        return {"ok": True,
+                "signals": _plain(signals if name is None else {name: signals[name]})}
+    raise ControlError(f"unknown op {op!r} (expected status, ports, fault, unplug, io_set, "
+                       "io_get)")
+
+
+def _plain(signals: dict[str, Any]) -> dict[str, Any]:
+    """Signals as JSON can carry them (anything else as its repr)."""
+    return {str(k): v if v is None or type(v) in (int, float, bool, str) else repr(v)
+            for k, v in sorted(signals.items(), key=lambda kv: str(kv[0]))}
 
 
 class ControlServer:

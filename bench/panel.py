@@ -17,6 +17,8 @@ from bench.clock import LoopClock
 from bench.config import FaultSettings, Wiring
 from bench.endpoints import KINDS, Endpoint, EndpointContext
 from bench.errors import BenchError, ControlError
+from bench.scenario import (ScenarioRunner, Timeline, check_bindings, needs_simulation,
+                            parse_scenario)
 from bench.scheduler import Scheduler
 from bench.simulation import Simulation
 from bench.tap import Capture
@@ -45,6 +47,7 @@ class Panel:
         self.world = world
         self.scheduler = Scheduler(clock)
         self.simulation: Simulation | None = None
+        self.scenario: ScenarioRunner | None = None
         self.wires: dict[str, Wire] = {}
         self.devices: dict[str, Any] = {}
         self._opened: list[Endpoint] = []
@@ -70,8 +73,9 @@ class Panel:
                 raise BenchError(f"{self.wiring.source}:{emu.line}: emulators.{emu.name}: "
                                  f"{e.args[0] if e.args else e}") from e
             self.devices[f"{emu.wire}.{emu.end}"] = device
+        timeline = self._timeline()
         ticking = [d for d in self.devices.values() if hasattr(d, "tick")]
-        if ticking:
+        if ticking or needs_simulation(timeline):
             self.simulation = Simulation(self.world, self.clock, self.world.dt)
             for device in ticking:
                 self.simulation.add(device)
@@ -83,6 +87,23 @@ class Panel:
             raise
         if self.simulation is not None:
             self.simulation.start()
+        if timeline.events:
+            self.scenario = ScenarioRunner(timeline, self.world, self.clock, self.sayers(),
+                                           self.report)
+            self.scenario.start()
+
+    def sayers(self) -> dict[str, Any]:
+        """Emulators that can say a scenario's ``say`` commands, by emulator name."""
+        return {emu.name: self.devices[f"{emu.wire}.{emu.end}"]
+                for emu in self.wiring.emulators.values()
+                if callable(getattr(self.devices.get(f"{emu.wire}.{emu.end}"), "say", None))}
+
+    def _timeline(self) -> Timeline:
+        """The wiring's scenario, checked against the world and the voice emulators."""
+        w = self.wiring
+        timeline = parse_scenario(list(w.scenario), w.source, w.scenario_lines)
+        check_bindings(timeline, self.world, self.sayers(), w.source, w.scenario_lines)
+        return timeline
 
     async def _start_wire(self, spec) -> None:
         endpoints: dict[str, Endpoint] = {}
@@ -138,11 +159,26 @@ class Panel:
     def status(self) -> dict[str, Any]:
         return {name: w.status() for name, w in self.wires.items()}
 
+    def set_signal(self, name: str, value: Any) -> None:
+        """Set one of the world's named signals (what I/O emulators read as inputs)."""
+        if not isinstance(name, str) or not name:
+            raise ControlError("a signal name must be a non-empty string")
+        if type(value) not in (int, float, bool, str):
+            raise ControlError(f"signal value must be a number, boolean or string, "
+                               f"not {type(value).__name__}")
+        self.world.signals[name] = value
+        self.report(f"signal {name} = {value!r}")
+
+    def signals(self) -> dict[str, Any]:
+        return dict(self.world.signals) if self.world is not None else {}
+
     def device_status(self) -> dict[str, Any]:
         """Each emulator's own counters (``stats``), by the internal end it drives."""
         return {ref: dict(getattr(d, "stats", {})) for ref, d in self.devices.items()}
 
     def stop(self) -> None:
+        if self.scenario is not None:
+            self.scenario.stop()
         if self.simulation is not None:
             self.simulation.stop()
         self.scheduler.cancel_all()

@@ -301,6 +301,17 @@ def _data_map(ctx: _Ctx, node: Node, path: str) -> Any:
     return _BAD if _entries(ctx, node, path) is None else {}  # reports all but null
 
 
+def _data_list(ctx: _Ctx, node: Node, path: str) -> Any:
+    """A list passed through as plain data (null counts as empty)."""
+    if _is_null(node):
+        return []
+    if isinstance(node, SequenceNode):
+        return _data(ctx, node, path)
+    if (v := _scalar(ctx, node, path)) is not _BAD:
+        ctx.err(node, path, f"expected a list, got {_describe(node, v)}")
+    return _BAD
+
+
 # --- The schema: one table per kind of mapping; defaults come from bench.config. ---
 
 @dataclass(frozen=True)
@@ -439,6 +450,7 @@ TOP_FIELDS = {
     "emulators": _Field(_named("emulator", EMULATOR_FIELDS), {}, "name -> emulator"),
     "programs": _Field(_named("program", PROGRAM_FIELDS), {}, "name -> program"),
     "world": _Field(_data_map, {}, "shared world data, passed through"),
+    "scenario": _Field(_data_list, [], "timed events, passed through (bench.scenario)"),
 }
 
 
@@ -587,7 +599,9 @@ def parse_wiring(text: str, source: str = "wiring.yaml", *,
                         _build_emulators(ctx, top["emulators"], wires),
                         _build_programs(ctx, top["programs"], wires), top["world"],
                         yaml_lines(top.nodes["world"], "world") if "world" in top.nodes
-                        else {})
+                        else {}, tuple(top["scenario"]),
+                        yaml_lines(top.nodes["scenario"], "scenario")
+                        if "scenario" in top.nodes else {})
     if ctx.problems or top is None:
         problems = list(dict.fromkeys(ctx.problems))  # an aliased node may report twice
         raise WiringError(sorted(problems, key=lambda p: p.line))

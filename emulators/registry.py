@@ -12,7 +12,10 @@ from emulators.base import Device
 
 KINDS: dict[str, str] = {
     "echo": "emulators.echo:EchoDevice",
+    "modbus_io": "emulators.modbus_io:ModbusIoDevice",
     "pioneer_sip": "emulators.pioneer_sip:PioneerDevice",
+    "voice": "emulators.voice:VoicePc",
+    "voice_converter": "emulators.voice:VoiceConverter",
 }
 
 

@@ -82,7 +82,8 @@ PEOPLEBOT_SONAR = P3DX_SONAR + _units((
 ))
 
 # Accelerations: MobileSim's session defaults reported in CONFIG (TransAccel 300 mm/s²,
-# RotAccel 100 °/s², MobileSim EmulatePioneer.hh:78-100). Wheel diameter 195 mm: the P3-DX drive wheel; the PeopleBot
+# RotAccel 100 °/s², MobileSim EmulatePioneer.hh:78-100). Wheel diameter 195 mm: the P3-DX
+# drive wheel; the PeopleBot
 # shares the P3-DX drive (no separate figure is published).
 P3DX = RobotBody(
     name="p3dx-sh", radius=250.0, width=425.0, length=511.0,

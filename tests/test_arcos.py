@@ -50,7 +50,7 @@ def packets_of(data: bytes) -> list[Packet]:
     return got
 
 
-# -- golden vectors (manual examples, ARIA comInt/comStr frames) --------------------------------------------------------
+# -- golden vectors (manual examples, ARIA comInt/comStr frames) ---------------------------
 
 SYNC0, SYNC1, SYNC2 = h("FA FB 03 00 00 00"), h("FA FB 03 01 00 01"), h("FA FB 03 02 00 02")
 ENABLE1 = h("FA FB 06 04 3B 01 00 05 3B")

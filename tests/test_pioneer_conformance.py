@@ -15,7 +15,8 @@ from tests import aria_client as aria
 
 pytestmark = pytest.mark.timeout(60)
 
-# MobileSim's SYNC2 reply for "MobileSim", "Pioneer", "p3dx-sh" (MobileSim EmulatePioneer.cc:603-611)
+# MobileSim's SYNC2 reply for "MobileSim", "Pioneer", "p3dx-sh"
+# (MobileSim EmulatePioneer.cc:603-611)
 SYNC2_REPLY_MOBILESIM = bytes.fromhex(
     "FAFB1D024D6F62696C6553696D0050696F6E65657200703364782D73680006DA")
 HEAD_90 = bytes.fromhex("FAFB060C3B5A00663B")  # words 0x0C3B + 0x5A00 = 0x663B

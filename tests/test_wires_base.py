@@ -239,5 +239,6 @@ def test_registry_rows() -> None:
 
 
 def test_registry_unknown_lists_known() -> None:
-    with pytest.raises(KeyError, match=r"unknown protocol 'nope' \(known: arcos, radio, raw\)"):
+    known = r"\(known: arcos, modbus, radio, raw\)"
+    with pytest.raises(KeyError, match=r"unknown protocol 'nope' " + known):
         registry.get("nope")

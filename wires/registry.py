@@ -10,7 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from wires import arcos, dle, radio, raw
+from wires import arcos, dle, modbus_rtu, radio, raw
 from wires.base import Decoder
 
 
@@ -43,6 +43,12 @@ PROTOCOLS: dict[str, ProtocolInfo] = {
                     "queries and ground commands",
         decoder=dle.DleDecoder,
         annotate=radio.annotate,
+    ),
+    "modbus": ProtocolInfo(
+        name="modbus",
+        description="MODBUS RTU: CRC-16 frames found by the function code's length table",
+        decoder=modbus_rtu.RtuDecoder,
+        annotate=modbus_rtu.annotate,
     ),
 }
 
