@@ -24,6 +24,7 @@ from bench.simulation import Simulation
 from bench.tap import Capture
 from bench.wire import Wire
 from emulators.registry import device_class
+from emulators.sensors import Sensors
 from emulators.world import World
 
 
@@ -75,6 +76,10 @@ class Panel:
             self.devices[f"{emu.wire}.{emu.end}"] = device
         timeline = self._timeline()
         ticking = [d for d in self.devices.values() if hasattr(d, "tick")]
+        sensors = getattr(self.world, "sensors", ())
+        if sensors:  # first, so every device reads this step's sensor values
+            ticking.insert(0, Sensors(self.world, seed=device_seed(self.wiring.bench.seed,
+                                                                   "sensors")))
         if ticking or needs_simulation(timeline):
             self.simulation = Simulation(self.world, self.clock, self.world.dt)
             for device in ticking:

@@ -179,6 +179,7 @@ class World:
         self.beacons: dict[str, Any] = {}  # ultrasonic DTMF beacons (thesis §3.5.1)
         self.tags: dict[str, Any] = {}  # floor RFID tags (thesis §3.5.2)
         self.signals: dict[str, Any] = {}  # named values shared between emulators
+        self.sensors: tuple[Any, ...] = ()  # what drives signals (emulators.sensors)
 
     @classmethod
     def default(cls) -> World:
@@ -294,7 +295,7 @@ class WorldError(BenchError):
 
 # --- Loader: plain data -> World ---------------------------------------------------------
 
-TOP_KEYS = ("room", "walls", "obstacles", "people", "robots", "step")
+TOP_KEYS = ("room", "walls", "obstacles", "people", "robots", "step", "sensors")
 ROOM_KEYS = ("width", "height")
 PERSON_KEYS = ("name", "waypoints", "speed", "radius", "loop")
 ROBOT_KEYS = ("body", "pose", "odometry")
@@ -572,8 +573,11 @@ def _load(data: Any, ck: _Checker) -> World:
         people = _people(ck, got.get("people"))
         robots = _robots(ck, got.get("robots", DEFAULT_ROBOTS))
         dt = _number(ck, got.get("step", DEFAULT_STEP), ck.path("step"), 0, 1, lo_open=True)
+        from emulators.sensors import check_sensors  # it builds on this module
+        sensors = check_sensors(ck, got.get("sensors"))
         _check_placement(ck, room, robots)
         world = World(room, people, DEFAULT_STEP if dt is _BAD else dt)
+        world.sensors = tuple(sensors)
         for r in robots:
             world.add_robot(r.name, r.body, r.pose, r.odometry)
     if ck.problems or world is None:

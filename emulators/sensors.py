@@ -1,0 +1,283 @@
+"""World-driven signals: sensors that set the I/O modules' inputs from the world.
+
+The ``sensors:`` list of a world (``docs/sensors.md``) names signals of ``world.signals``
+and what drives each one:
+
+* ``motion``: 1 while a person whose centre is inside the ``area`` polygon is walking, and
+  for ``hold`` seconds after (a PIR detector); a person standing still is not seen;
+* ``contact``: a door contact, 1 = closed, 0 while a person's centre is within ``r`` of
+  the ``door`` segment (the door is open);
+* ``analog``: a level 0..255, ``value`` plus seeded Gaussian noise of deviation ``noise``;
+* ``actuator``: an output driving the world, a copy of another signal (``from``, e.g. a
+  coil ``io1.do1``) under its own name.
+
+Each kind is a pure function of the world and the time (:func:`motion`, :func:`contact`,
+:func:`analog`, :func:`actuator`); :class:`Sensors` evaluates them all into
+``world.signals`` at construction and on every ``tick(dt)`` of the simulation.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from emulators import physics
+from emulators.world import (
+    _BAD,
+    COORD_LIMIT,
+    Person,
+    Point,
+    Polygon,
+    Segment,
+    World,
+    _Checker,
+    _coord,
+    _describe,
+    _list,
+    _mapping,
+    _number,
+    _polygon,
+    _tuple,
+)
+
+__all__ = [
+    "KINDS",
+    "ActuatorSensor",
+    "AnalogSensor",
+    "ContactSensor",
+    "MotionSensor",
+    "Sensors",
+    "actuator",
+    "analog",
+    "check_sensors",
+    "contact",
+    "motion",
+]
+
+DEFAULT_HOLD = 2.0  # s
+DEFAULT_REACH = 500.0  # mm
+ANALOG_MAX = 255
+
+
+@dataclass(frozen=True)
+class MotionSensor:
+    name: str
+    area: Polygon
+    hold: float = DEFAULT_HOLD
+    kind: str = "motion"
+
+
+@dataclass(frozen=True)
+class ContactSensor:
+    name: str
+    door: Segment
+    r: float = DEFAULT_REACH
+    kind: str = "contact"
+
+
+@dataclass(frozen=True)
+class AnalogSensor:
+    name: str
+    value: float
+    noise: float = 0.0
+    kind: str = "analog"
+
+
+@dataclass(frozen=True)
+class ActuatorSensor:
+    name: str
+    source: str  # the ``from`` signal
+    kind: str = "actuator"
+
+
+Sensor = MotionSensor | ContactSensor | AnalogSensor | ActuatorSensor
+
+
+# --- The pure functions --------------------------------------------------------------------
+
+def _walking_until(person: Person) -> float:
+    """The time a person stops walking (inf for a loop, 0 for one who never moves)."""
+    if person.speed <= 0 or person.path_length == 0:
+        return 0.0
+    return math.inf if person.loop else person.path_length / person.speed
+
+
+def _track(person: Person, t0: float, t1: float) -> list[Point]:
+    """The polyline a person walked between ``t0`` and ``t1`` (every corner included)."""
+    total, v = person.path_length, person.speed
+    t0 = max(t0, t1 - total / v)  # one whole lap already covers every leg
+    times = {t0, t1}
+    starts = [leg[3] for leg in person._legs] + [total]
+    for lap in range(math.floor(v * t0 / total), math.floor(v * t1 / total) + 1):
+        times.update(t for c in starts if t0 < (t := (lap * total + c) / v) < t1)
+    return [person.position(t) for t in sorted(times)]
+
+
+def _segments_cross(a: Point, b: Point, c: Point, d: Point) -> bool:
+    def orient(p: Point, q: Point, r: Point) -> float:
+        return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+    d1, d2 = orient(c, d, a), orient(c, d, b)
+    d3, d4 = orient(a, b, c), orient(a, b, d)
+    return d1 * d2 <= 0 and d3 * d4 <= 0 and (d1, d2, d3, d4) != (0, 0, 0, 0)
+
+
+def _track_enters(track: Sequence[Point], area: Polygon) -> bool:
+    if any(physics.point_in_polygon(x, y, area.points) for x, y in track):
+        return True
+    edges = area.edges()
+    return any(_segments_cross(a, b, (e.x1, e.y1), (e.x2, e.y2))
+               for a, b in itertools.pairwise(track) for e in edges)
+
+
+def motion(world: World, t: float, sensor: MotionSensor) -> int:
+    """1 if a walking person's centre was inside the area at some time in [t - hold, t]."""
+    for person in world.people:
+        if (until := _walking_until(person)) == 0:
+            continue  # never walks
+        start, end = max(0.0, t - sensor.hold), min(t, until)
+        if start <= end and _track_enters(_track(person, start, end), sensor.area):
+            return 1
+    return 0
+
+
+def _distance_to_segment(p: Point, s: Segment) -> float:
+    dx, dy = s.x2 - s.x1, s.y2 - s.y1
+    f = ((p[0] - s.x1) * dx + (p[1] - s.y1) * dy) / (dx * dx + dy * dy)
+    f = min(max(f, 0.0), 1.0)
+    return math.hypot(p[0] - (s.x1 + f * dx), p[1] - (s.y1 + f * dy))
+
+
+def contact(world: World, t: float, sensor: ContactSensor) -> int:
+    """1 (closed) unless a person's centre is within ``r`` of the door segment at ``t``."""
+    near = any(_distance_to_segment(p.position(t), sensor.door) <= sensor.r
+               for p in world.people)
+    return 0 if near else 1
+
+
+def analog(world: World, t: float, sensor: AnalogSensor,
+           rng: np.random.Generator | None = None) -> int:
+    """``value`` plus Gaussian noise (drawn from ``rng``), rounded, within 0..255."""
+    x = sensor.value
+    if sensor.noise > 0 and rng is not None:
+        x += float(rng.normal(0.0, sensor.noise))
+    return int(min(max(round(x), 0), ANALOG_MAX))
+
+
+def actuator(world: World, t: float, sensor: ActuatorSensor) -> Any:
+    """The current value of the ``from`` signal (0 while it is unset)."""
+    return world.signals.get(sensor.source, 0)
+
+
+class Sensors:
+    """Every sensor of a world, evaluated into ``world.signals`` (now, and at each tick)."""
+
+    def __init__(self, world: World, sensors: Sequence[Sensor] | None = None,
+                 seed: int = 0) -> None:
+        self.world = world
+        self.sensors = tuple(world.sensors if sensors is None else sensors)
+        self.rng = np.random.default_rng(seed)
+        self.update()
+
+    def value(self, sensor: Sensor) -> Any:
+        w, t = self.world, self.world.t
+        if isinstance(sensor, AnalogSensor):
+            return analog(w, t, sensor, self.rng)
+        return {"motion": motion, "contact": contact, "actuator": actuator}[sensor.kind](
+            w, t, sensor)
+
+    def update(self) -> None:
+        for sensor in self.sensors:
+            self.world.signals[sensor.name] = self.value(sensor)
+
+    def tick(self, dt: float) -> None:
+        self.update()
+
+
+# --- Loader ----------------------------------------------------------------------------------
+
+KINDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {  # kind -> (required, optional)
+    "motion": (("area",), ("hold",)),
+    "contact": (("door",), ("r",)),
+    "analog": (("value",), ("noise",)),
+    "actuator": (("from",), ()),
+}
+_SIGNAL_RE = re.compile(r"[A-Za-z0-9_.-]+")
+
+
+def _signal(ck: _Checker, v: Any, path: str) -> Any:
+    if not isinstance(v, str) or not v:
+        ck.err(path, f"expected a signal name, got {_describe(v)}")
+        return _BAD
+    if not _SIGNAL_RE.fullmatch(v):
+        ck.err(path, f"invalid signal name {v!r} (letters, digits, '_', '-' and '.' only)")
+        return _BAD
+    return v
+
+
+def _door(ck: _Checker, v: Any, path: str) -> Any:
+    d = _tuple(ck, v, path, ("x1", "y1", "x2", "y2"), (_coord,) * 4)
+    if d is not _BAD and d[:2] == d[2:]:
+        ck.err(path, "door has zero length")
+        return _BAD
+    return _BAD if d is _BAD else Segment(*d)
+
+
+def _one(ck: _Checker, item: Any, path: str) -> Any:
+    if item is not None and not isinstance(item, Mapping):
+        ck.err(path, f"expected a mapping, got {_describe(item)}")
+        return _BAD
+    item = item or {}
+    kind = item.get("kind")
+    if "kind" not in item:
+        ck.err(path, "missing required key 'kind'")
+        return _BAD
+    if not isinstance(kind, str) or kind not in KINDS:
+        ck.err(f"{path}.kind", f"unknown sensor kind {_describe(kind)} "
+                               f"(expected one of: {', '.join(KINDS)})")
+        return _BAD
+    required, optional = KINDS[kind]
+    got = _mapping(ck, item, path, ("name", "kind", *required, *optional), ("name", *required))
+    if got is None or any(k not in got for k in ("name", *required)):
+        return _BAD
+    name = _signal(ck, got["name"], f"{path}.name")
+    if kind == "motion":
+        area = _polygon(ck, got["area"], f"{path}.area")
+        hold = _number(ck, got.get("hold", DEFAULT_HOLD), f"{path}.hold", 0, 3600)
+        return _BAD if _BAD in (name, hold) or area is None else MotionSensor(name, area, hold)
+    if kind == "contact":
+        door = _door(ck, got["door"], f"{path}.door")
+        r = _number(ck, got.get("r", DEFAULT_REACH), f"{path}.r", 0, COORD_LIMIT,
+                    lo_open=True)
+        return _BAD if _BAD in (name, door, r) else ContactSensor(name, door, r)
+    if kind == "analog":
+        value = _number(ck, got["value"], f"{path}.value", 0, ANALOG_MAX)
+        noise = _number(ck, got.get("noise", 0.0), f"{path}.noise", 0, ANALOG_MAX)
+        return _BAD if _BAD in (name, value, noise) else AnalogSensor(name, value, noise)
+    source = _signal(ck, got["from"], f"{path}.from")
+    if source is not _BAD and source == name:
+        ck.err(f"{path}.from", f"an actuator cannot copy its own signal {name!r}")
+        return _BAD
+    return _BAD if _BAD in (name, source) else ActuatorSensor(name, source)
+
+
+def check_sensors(ck: _Checker, data: Any) -> list[Sensor]:
+    """The ``sensors:`` list of a world, checked (problems go to ``ck``)."""
+    out, seen = [], {}
+    for i, item in enumerate(_list(ck, data, ck.path("sensors")) or []):
+        path = ck.path(f"sensors[{i}]")
+        sensor = _one(ck, item, path)
+        if sensor is _BAD:
+            continue
+        if sensor.name in seen:
+            ck.err(f"{path}.name", f"duplicate sensor name {sensor.name!r} "
+                                   f"(first at sensors[{seen[sensor.name]}])")
+            continue
+        seen[sensor.name] = i
+        out.append(sensor)
+    return out

@@ -1,0 +1,387 @@
+"""The decision MCU as a program: an RDPL binary on the VM, I/O modules on MODBUS, MOVE
+goals on the radio (docs/decision.md).
+
+    python -m mcu.decision --program prog.bin --modbus PORT|URL --radio PORT|URL
+        [--rid 1] [--map io-map.yaml] [--baud 9600] [--radio-baud 9600] [--cycle 0.05]
+        [--timeout 0.2] [--report 10] [-v]
+
+Each cycle polls the modules as a MODBUS RTU master (pymodbus), latches the mapped points
+into I0-I15 / A0-A7 (:mod:`mcu.io_map`), ticks the VM's 10 ms timebase from the clock,
+runs one scan, writes O0-O15 to the mapped coils and sends every MOVE as a framed
+:class:`~wires.radio.DefineTarget` on the radio.
+
+Two parts: :class:`DecisionCore`, pure (VM + map: module values in, coils and moves out),
+and the I/O around it: :class:`ModbusIo` (polling, fault handling with back-off) and
+:func:`run`. ``SIGTERM`` or Ctrl-C ends the loop; a summary line (cycle time, polls,
+faults, moves) is logged every ``--report`` seconds and on exit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import FrameType
+from typing import Any, Protocol
+
+from pymodbus.exceptions import ModbusException
+
+from bench.clock import MonotonicClock
+from mcu.io_map import IoMap, MapError, Point, load_map
+from mcu.rdpl.vm import Machine, MoveCommand, ProgramError, TickSource
+from wires import radio
+
+log = logging.getLogger("decision")
+
+CYCLE_BUDGET = 0.200  # s: the thesis's cycle-time budget
+BACKOFF_MAX = 2.0  # s: longest wait between two polls of a faulty module
+
+
+class Clock(Protocol):
+    def now(self) -> float: ...
+
+    def sleep(self, delay: float) -> None: ...
+
+
+# --- the core: VM + map, no I/O --------------------------------------------------------------
+
+class DecisionCore:
+    """An RDPL machine behind an I/O map.
+
+    :meth:`step` takes the module values (``{Point: value}``: 0/1 for bits, 0-65535 for
+    registers; a missing point keeps the value it had), advances the VM's timebase on the
+    clock, runs one scan and returns the coil values (``{Point: bool}``) and the cycle's
+    MOVE goals.
+    """
+
+    def __init__(self, program: bytes, io_map: IoMap, clock: Clock, **machine: Any) -> None:
+        self.machine = Machine(program, **machine)
+        self.map = io_map
+        self.ticks = TickSource(clock)
+        self.values: dict[Point, int] = {}
+
+    def step(self, inputs: dict[Point, int]) -> tuple[dict[Point, bool], tuple[MoveCommand, ...]]:
+        self.values.update(inputs)
+        self.machine.tick(self.ticks.poll())
+        m = self.machine
+        for n, point in self.map.inputs.items():
+            m.set_input(n, bool(self.values.get(point, 0)))
+        for n, point in self.map.analog.items():
+            m.set_analog(n, int(self.values.get(point, 0)))
+        result = m.scan()
+        coils = {point: bool(result.outputs >> n & 1) for n, point in self.map.outputs.items()}
+        return coils, result.moves
+
+
+def target_frames(moves: Iterable[MoveCommand], rid: int) -> bytes:
+    """The radio bytes for a cycle's MOVE goals: one DefineTarget frame each."""
+    return b"".join(radio.frame(radio.DefineTarget(rid, mv.x, mv.y, mv.heading))
+                    for mv in moves)
+
+
+# --- MODBUS polling with fault handling ---------------------------------------------------------
+
+def runs(points: Iterable[Point]) -> list[tuple[int, str, int, int]]:
+    """Contiguous requests covering ``points``: (module, table, first address, count)."""
+    out: list[tuple[int, str, int, int]] = []
+    for p in sorted(set(points)):
+        if out and out[-1][:2] == (p.module, p.table) and out[-1][2] + out[-1][3] == p.address:
+            module, table, first, count = out[-1]
+            out[-1] = (module, table, first, count + 1)
+        else:
+            out.append((p.module, p.table, p.address, 1))
+    return out
+
+
+_READERS = {"di": "read_discrete_inputs", "coil": "read_coils", "ir": "read_input_registers",
+            "hr": "read_holding_registers"}
+
+
+class CommError(Exception):
+    """A module did not answer, or answered with an error."""
+
+
+@dataclass
+class ModuleState:
+    """One module's link: fault flag, back-off, counters."""
+
+    faulted: bool = False
+    since: float = 0.0
+    retry_at: float = 0.0
+    backoff: float = 0.0
+    episodes: int = 0
+
+
+@dataclass
+class IoStats:
+    polls: int = 0          # requests that got a good answer
+    failures: int = 0       # requests that did not
+    faults: int = 0         # fault episodes (a module going silent or refusing)
+
+
+class ModbusIo:
+    """The MODBUS master side: reads the mapped points, writes the coils.
+
+    ``client`` is anything with pymodbus's sync calls (``read_discrete_inputs``,
+    ``read_coils``, ``read_input_registers``, ``read_holding_registers``, ``write_coils``,
+    each with ``count=`` / ``device_id=``). A module whose request fails is *faulted*: the
+    fault is logged once, its points keep their last values, it is skipped until its retry
+    time (back-off doubling from one cycle to :data:`BACKOFF_MAX`) and its recovery is
+    logged. Coils are written when they change, and again after a module recovers.
+    """
+
+    def __init__(self, client: Any, io_map: IoMap, clock: Clock, cycle: float) -> None:
+        self.client = client
+        self.map = io_map
+        self.clock = clock
+        self.cycle = cycle
+        self.reads = runs(io_map.read_points())
+        self.modules = {m: ModuleState() for m in io_map.modules()}
+        self.written: dict[Point, bool] = {}
+        self.stats = IoStats()
+
+    @property
+    def comm_fault(self) -> bool:
+        """The comm-fault flag: some module is not answering."""
+        return any(s.faulted for s in self.modules.values())
+
+    def _due(self, module: int, now: float) -> bool:
+        s = self.modules[module]
+        return not s.faulted or now >= s.retry_at
+
+    def _call(self, fn: Callable[..., Any], *args: Any, **kw: Any) -> Any:
+        try:
+            reply = fn(*args, **kw)
+        except (ModbusException, OSError, ValueError) as e:  # a silent or broken line
+            raise CommError(str(e) or type(e).__name__) from None
+        if reply is None or reply.isError():
+            raise CommError(f"error reply {reply}")
+        return reply
+
+    def _fail(self, module: int, reason: str, now: float) -> None:
+        s = self.modules[module]
+        self.stats.failures += 1
+        if not s.faulted:
+            s.faulted, s.since, s.backoff = True, now, self.cycle
+            s.episodes += 1
+            self.stats.faults += 1
+            log.warning("comm fault: module %d: %s (inputs held, retrying)", module, reason)
+        else:
+            s.backoff = min(BACKOFF_MAX, s.backoff * 2)
+        s.retry_at = now + s.backoff
+
+    def _ok(self, module: int, now: float) -> None:
+        s = self.modules[module]
+        self.stats.polls += 1
+        if s.faulted:
+            s.faulted = False
+            log.info("comm restored: module %d after %.1f s", module, now - s.since)
+            for point in [p for p in self.written if p.module == module]:
+                del self.written[point]  # rewrite its coils
+
+    def read(self) -> dict[Point, int]:
+        """The values of the points that could be read this cycle."""
+        values: dict[Point, int] = {}
+        failed: set[int] = set()
+        for module, table, first, count in self.reads:
+            now = self.clock.now()
+            if module in failed or not self._due(module, now):
+                continue
+            fn = getattr(self.client, _READERS[table])
+            try:
+                reply = self._call(fn, first, count=count, device_id=module)
+            except CommError as e:
+                self._fail(module, str(e), self.clock.now())
+                failed.add(module)
+                continue
+            self._ok(module, self.clock.now())
+            data = reply.bits if table in ("di", "coil") else reply.registers
+            for k in range(count):
+                values[Point(module, table, first + k)] = int(data[k])
+        return values
+
+    def write(self, coils: dict[Point, bool]) -> None:
+        """Write the coils that changed (or were never written) to answering modules."""
+        changed = {p: v for p, v in coils.items() if self.written.get(p) != v}
+        if not changed:
+            return
+        failed: set[int] = set()
+        for module, _table, first, count in runs(changed):
+            now = self.clock.now()
+            if module in failed or not self._due(module, now):
+                continue
+            values = [changed[Point(module, "coil", first + k)] for k in range(count)]
+            try:
+                self._call(self.client.write_coils, first, values, device_id=module)
+            except CommError as e:
+                self._fail(module, str(e), self.clock.now())
+                failed.add(module)
+                continue
+            self._ok(module, self.clock.now())
+            for k in range(count):
+                self.written[Point(module, "coil", first + k)] = values[k]
+
+
+# --- the cycle ------------------------------------------------------------------------------------
+
+@dataclass
+class CycleStats:
+    """Measured cycle times (seconds) and counters since start / since the last report."""
+
+    cycles: int = 0
+    total: float = 0.0
+    worst: float = 0.0
+    over_budget: int = 0
+    moves: int = 0
+    window: list[float] = field(default_factory=list)
+
+    def add(self, seconds: float) -> None:
+        self.cycles += 1
+        self.total += seconds
+        self.worst = max(self.worst, seconds)
+        self.over_budget += seconds > CYCLE_BUDGET
+        self.window.append(seconds)
+
+
+def summary(stats: CycleStats, io: ModbusIo, last: bool = False) -> str:
+    """The report line: the last window's cycle time, or (``last``) the whole run's."""
+    if last or not stats.window:
+        n, mean, worst = stats.cycles, stats.total / max(1, stats.cycles), stats.worst
+    else:
+        n, mean, worst = len(stats.window), sum(stats.window) / len(stats.window), \
+            max(stats.window)
+    s = io.stats
+    return (f"{'total: ' if last else ''}{n} cycles, mean {mean * 1e3:.1f} ms, "
+            f"max {worst * 1e3:.1f} ms (budget {CYCLE_BUDGET * 1e3:.0f} ms, "
+            f"{stats.over_budget} over), {s.polls} polls, {s.failures} failed, "
+            f"{s.faults} faults{' (comm fault)' if io.comm_fault else ''}, "
+            f"{stats.moves} moves sent")
+
+
+class StopFlag:
+    """Set by SIGTERM/SIGINT; the loop looks at it once per cycle."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.requested = True
+
+
+class RadioPort(Protocol):
+    def write(self, data: bytes) -> int | None: ...
+
+    def reset_input_buffer(self) -> None: ...
+
+
+def run(core: DecisionCore, io: ModbusIo, radio_port: RadioPort, rid: int, clock: Clock,
+        stop: StopFlag, cycle: float, report: float = 10.0) -> CycleStats:
+    """Cycle until ``stop``: poll, scan, write the coils, send the moves; sleep the rest
+    of ``cycle``. Returns the measured cycle statistics."""
+    stats = CycleStats()
+    next_report = clock.now() + report
+    while not stop.requested:
+        started = clock.now()
+        coils, moves = core.step(io.read())
+        io.write(coils)
+        if moves:
+            radio_port.write(target_frames(moves, rid))
+            stats.moves += len(moves)
+            for mv in moves:
+                log.info("move: target x=%d y=%d heading=%d", mv.x, mv.y, mv.heading)
+        radio_port.reset_input_buffer()  # the robot's answers are not used here
+        now = clock.now()
+        stats.add(now - started)
+        if report > 0 and now >= next_report:
+            log.info("%s", summary(stats, io))
+            stats.window.clear()
+            next_report = now + report
+        clock.sleep(cycle - (clock.now() - started))
+    return stats
+
+
+# --- command line ---------------------------------------------------------------------------------
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m mcu.decision",
+                                description="Run an RDPL program against MODBUS I/O modules.")
+    p.add_argument("--program", required=True, help="RDPL binary (python -m mcu.rdpl.compiler)")
+    p.add_argument("--modbus", required=True, help="MODBUS RTU line: device path or URL")
+    p.add_argument("--radio", required=True, help="radio port: device path or URL")
+    p.add_argument("--rid", type=int, default=1, help="robot id of the targets (default 1)")
+    p.add_argument("--map", help="I/O map file (default: docs/decision.md, Mapping)")
+    p.add_argument("--baud", type=int, default=9600, help="MODBUS line baud (default 9600)")
+    p.add_argument("--radio-baud", type=int, default=9600)
+    p.add_argument("--cycle", type=float, default=0.05,
+                   help="target cycle time, s (default %(default)g)")
+    p.add_argument("--timeout", type=float, default=0.2,
+                   help="MODBUS reply timeout, s (default %(default)g)")
+    p.add_argument("--report", type=float, default=10.0,
+                   help="seconds between summary lines; 0: only on exit (default 10)")
+    p.add_argument("-v", "--verbose", action="store_true")
+    args = p.parse_args(argv)
+    if not 0 <= args.rid <= 255:
+        p.error("--rid: expected 0..255")
+    if args.cycle <= 0 or args.timeout <= 0 or args.report < 0:
+        p.error("--cycle and --timeout must be > 0, --report >= 0")
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="decision: %(message)s", stream=sys.stderr)
+    logging.getLogger("pymodbus").setLevel(logging.CRITICAL)  # faults are logged here
+    import serial
+    from pymodbus.client import ModbusSerialClient
+
+    clock = MonotonicClock()
+    try:
+        program = Path(args.program).read_bytes()
+        io_map = load_map(args.map)
+        core = DecisionCore(program, io_map, clock)
+        radio_port = serial.serial_for_url(args.radio, args.radio_baud, timeout=0)
+    except MapError as e:
+        for line in e.messages:
+            log.error("%s", line)
+        return 1
+    except ProgramError as e:
+        log.error("%s: %s", args.program, e)
+        return 1
+    except (OSError, serial.SerialException) as e:
+        log.error("%s", e)
+        return 1
+    client = ModbusSerialClient(args.modbus, baudrate=args.baud, timeout=args.timeout,
+                                retries=0)
+    if not client.connect():
+        log.error("%s: cannot open the MODBUS line", args.modbus)
+        radio_port.close()
+        return 1
+    io = ModbusIo(client, io_map, clock, args.cycle)
+    stop = StopFlag()
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    log.info("running %s (%d bytes): modbus %s at %d baud, modules %s, radio %s, rid %d, "
+             "cycle %g s", args.program, len(program), args.modbus, args.baud,
+             ", ".join(map(str, io_map.modules())) or "none", args.radio, args.rid,
+             args.cycle)
+    status = 0
+    try:
+        stats = run(core, io, radio_port, args.rid, clock, stop, args.cycle, args.report)
+    except (OSError, serial.SerialException) as e:
+        log.error("%s", e)
+        status, stats = 1, None
+    finally:
+        client.close()
+        radio_port.close()
+    if stats is not None:
+        log.info("%s", summary(stats, io, last=True))
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

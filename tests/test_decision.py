@@ -1,0 +1,379 @@
+"""The decision program: the core on the doorbell example, the I/O map, the MODBUS side with
+a fake client, and the program on a bench (modbus_io modules, radio capture)."""
+
+from __future__ import annotations
+
+import json
+import logging
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mcu.decision import (
+    BACKOFF_MAX,
+    CycleStats,
+    DecisionCore,
+    ModbusIo,
+    run,
+    runs,
+    summary,
+    target_frames,
+)
+from mcu.io_map import MapError, Point, default_map, load_map, parse_map
+from mcu.rdpl.compiler import compile_program
+from mcu.rdpl.vm import MoveCommand
+from tests.conftest import ROOT
+from wires import dle, radio
+
+pytestmark = pytest.mark.timeout(90)
+
+DOORBELL = compile_program((ROOT / "mcu/rdpl/examples/doorbell.src").read_text())
+RING, MOTION = Point(1, "di", 0), Point(1, "di", 1)
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep(self, delay: float) -> None:
+        self.t += max(delay, 0.0)
+
+
+def drive(core: DecisionCore, clock: FakeClock, until: float, events: dict[float, dict],
+          cycle: float = 0.05) -> list[tuple[float, MoveCommand]]:
+    """Step the core every ``cycle`` s up to ``until``; ``events``: time → input values."""
+    moves = []
+    pending = sorted(events.items())
+    while clock.t < until:
+        inputs = {}
+        while pending and pending[0][0] <= clock.t + 1e-9:
+            inputs.update(pending.pop(0)[1])
+        _, got = core.step(inputs)
+        moves += [(clock.t, mv) for mv in got]
+        clock.t += cycle
+    return moves
+
+
+# --- the core ---------------------------------------------------------------------------
+
+def test_ring_without_motion_sends_one_target_after_15_s():
+    clock = FakeClock()
+    core = DecisionCore(DOORBELL, default_map(), clock)
+    moves = drive(core, clock, 25.0, {1.0: {RING: 1}, 1.3: {RING: 0}})
+    assert [mv for _, mv in moves] == [MoveCommand(5000, 3500, 45)]
+    assert 15.0 <= moves[0][0] <= 16.1  # the 1 s timer: 14-15 s after the ring
+    assert target_frames([mv for _, mv in moves], 1) == radio.frame(
+        radio.DefineTarget(1, 5000, 3500, 45))
+
+
+def test_motion_within_15_s_sends_nothing():
+    clock = FakeClock()
+    core = DecisionCore(DOORBELL, default_map(), clock)
+    events = {1.0: {RING: 1}, 1.3: {RING: 0}, 6.0: {MOTION: 1}, 6.5: {MOTION: 0}}
+    assert drive(core, clock, 25.0, events) == []
+
+
+def test_missing_points_hold_their_value_and_coils_follow_the_outputs():
+    clock = FakeClock()
+    core = DecisionCore(DOORBELL, default_map(), clock)
+    core.step({RING: 1})
+    coils, _ = core.step({})  # nothing read this cycle: the ring is still held
+    assert core.machine.level("I0")
+    assert set(coils) == {Point(1, "coil", n) for n in range(16)}
+    assert not any(coils.values())  # the doorbell program writes no outputs
+
+
+def test_a_mapped_output_reaches_its_coil():
+    program = compile_program("        AND     O3,I5,1L,1L,1L\n")
+    io_map = parse_map("I5: 3.coil40\nO3: 4.coil7\n")
+    core = DecisionCore(program, io_map, FakeClock())
+    coils, _ = core.step({Point(3, "coil", 40): 1})
+    assert coils == {Point(4, "coil", 7): True}
+    coils, _ = core.step({Point(3, "coil", 40): 0})
+    assert coils == {Point(4, "coil", 7): False}
+
+
+# --- the I/O map ------------------------------------------------------------------------
+
+def test_default_map():
+    m = default_map()
+    assert m.inputs[0] == Point(1, "di", 0) and m.inputs[15] == Point(1, "di", 15)
+    assert m.analog[7] == Point(2, "ir", 7) and m.outputs[15] == Point(1, "coil", 15)
+    assert runs(m.read_points()) == [(1, "di", 0, 16), (2, "ir", 0, 8)]
+    assert load_map(None) == m
+
+
+def test_a_map_file(tmp_path):
+    path = tmp_path / "io-map.yaml"
+    path.write_text("I0: 1.di0\nI1: 1.di2\nA0: 3.hr10\nO0: 1.coil0\nO1: ~\n")
+    m = load_map(str(path))
+    assert m.inputs == {0: Point(1, "di", 0), 1: Point(1, "di", 2)}
+    assert m.analog == {0: Point(3, "hr", 10)} and m.outputs == {0: Point(1, "coil", 0)}
+    assert m.modules() == [1, 3]
+    assert runs(m.read_points()) == [(1, "di", 0, 1), (1, "di", 2, 1), (3, "hr", 10, 1)]
+
+
+def test_map_errors_name_file_and_line():
+    text = ("I0: 1.di0\n"
+            "I16: 1.di1\n"          # 2: no such point
+            "A0: 2.di0\n"           # 3: wrong table for an analog input
+            "O0: 1.coil0\n"
+            "O1: 1.coil0\n"         # 5: the same coil twice
+            "I0: 1.di3\n"           # 6: I0 twice
+            "I2: di4\n"             # 7: not a point
+            "I3: 300.di0\n"         # 8: bad module id
+            "X1: 1.di0\n")          # 9: unknown point
+    with pytest.raises(MapError) as e:
+        parse_map(text, "m.yaml")
+    assert e.value.messages == [
+        "m.yaml:2: unknown point 'I16' (expected I0-I15, A0-A7 or O0-O15)",
+        "m.yaml:3: A0: table 'di' cannot feed a A point (expected one of: ir, hr)",
+        "m.yaml:5: O1: coil 1.coil0 is already driven by O0",
+        "m.yaml:6: I0 mapped twice",
+        "m.yaml:7: I2: expected a module point like 1.di0, got 'di4'",
+        "m.yaml:8: I3: module id 300 out of range 1..247",
+        "m.yaml:9: unknown point 'X1' (expected I0-I15, A0-A7 or O0-O15)",
+    ]
+
+
+def test_map_document_errors(tmp_path):
+    for text, message in (("I0: [1.di0\n", "m.yaml:2: invalid YAML"),
+                          ("- I0\n", "m.yaml:1: expected a mapping of points"),
+                          ("", "m.yaml:1: expected a mapping of points"),
+                          ("I0: {a: 1}\n", "m.yaml:1: I0: expected a module point")):
+        with pytest.raises(MapError, match=message):
+            parse_map(text, "m.yaml")
+    with pytest.raises(MapError, match="cannot read the map"):
+        load_map(str(tmp_path / "missing.yaml"))
+
+
+# --- the MODBUS side, on a fake client --------------------------------------------------
+
+class Reply:
+    def __init__(self, bits=(), registers=(), error=False) -> None:
+        self.bits, self.registers, self.error = list(bits), list(registers), error
+
+    def isError(self) -> bool:  # pymodbus names it so
+        return self.error
+
+
+class FakeClient:
+    """Modules 1 (dio16) and 2 (ai8); ``silent`` modules raise like pymodbus on a timeout."""
+
+    def __init__(self) -> None:
+        self.di = [0] * 16
+        self.ai = list(range(100, 108))
+        self.coils: dict[int, bool] = {}
+        self.silent: set[int] = set()
+        self.calls: list[tuple] = []
+
+    def _check(self, name, device_id):
+        self.calls.append((name, device_id))
+        if device_id in self.silent:
+            raise ConnectionError("no response")
+
+    def read_discrete_inputs(self, address, *, count, device_id):
+        self._check("di", device_id)
+        return Reply(bits=self.di[address:address + count] + [0] * 8)
+
+    def read_input_registers(self, address, *, count, device_id):
+        self._check("ir", device_id)
+        return Reply(registers=self.ai[address:address + count])
+
+    def write_coils(self, address, values, *, device_id):
+        self._check("wc", device_id)
+        self.coils.update({address + k: v for k, v in enumerate(values)})
+        return Reply()
+
+
+def test_a_silent_module_holds_its_inputs_backs_off_and_recovers(caplog):
+    caplog.set_level(logging.INFO, logger="decision")
+    clock, client = FakeClock(), FakeClient()
+    io = ModbusIo(client, default_map(), clock, cycle=0.05)
+    client.di[0] = 1
+    values = io.read()
+    assert values[RING] == 1 and values[Point(2, "ir", 7)] == 107
+    io.write({Point(1, "coil", n): n == 2 for n in range(16)})
+    assert client.coils[2] is True and len(client.coils) == 16
+    client.calls.clear()
+    io.write({Point(1, "coil", n): n == 2 for n in range(16)})
+    assert client.calls == []  # unchanged coils are not rewritten
+
+    client.silent.add(1)
+    values = io.read()
+    assert RING not in values and values[Point(2, "ir", 0)] == 100
+    assert io.comm_fault and io.stats.faults == 1
+    attempts = 0
+    for _ in range(200):  # 10 s of cycles
+        clock.t += 0.05
+        client.calls.clear()
+        io.read()
+        attempts += ("di", 1) in client.calls
+    assert 5 <= attempts <= 12  # back-off: 0.1, 0.2, 0.4 ... 2 s, not every cycle
+    assert io.modules[1].backoff == BACKOFF_MAX
+    assert io.stats.faults == 1  # one episode
+    assert [r.message for r in caplog.records].count(
+        "comm fault: module 1: no response (inputs held, retrying)") == 1
+
+    client.silent.clear()
+    clock.t += BACKOFF_MAX
+    assert io.read()[RING] == 1 and not io.comm_fault
+    assert any(r.message.startswith("comm restored: module 1 after") for r in caplog.records)
+    client.coils.clear()
+    io.write({Point(1, "coil", n): n == 2 for n in range(16)})
+    assert len(client.coils) == 16  # rewritten after the recovery
+
+
+def test_the_loop_sends_moves_and_measures_cycles():
+    clock, client = FakeClock(), FakeClient()
+
+    class Radio:
+        def __init__(self) -> None:
+            self.sent = b""
+
+        def write(self, data):
+            self.sent += data
+
+        def reset_input_buffer(self):
+            pass
+
+    class Stop:
+        requested = False
+
+    core = DecisionCore(DOORBELL, default_map(), clock)
+    io = ModbusIo(client, default_map(), clock, 0.05)
+    port, stop = Radio(), Stop()
+    original = client.read_discrete_inputs
+
+    def reader(address, *, count, device_id):
+        client.di[0] = int(1.0 <= clock.t < 1.3)
+        if clock.t > 20:
+            stop.requested = True
+        return original(address, count=count, device_id=device_id)
+
+    client.read_discrete_inputs = reader
+    stats = run(core, io, port, 7, clock, stop, 0.05, report=5)
+    assert port.sent == radio.frame(radio.DefineTarget(7, 5000, 3500, 45))
+    assert stats.moves == 1 and stats.cycles > 300
+    line = summary(stats, io, last=True)
+    assert line.startswith(f"total: {stats.cycles} cycles, mean 0.0 ms, max 0.0 ms")
+    assert line.endswith("0 faults, 1 moves sent")
+
+
+def test_summary_of_a_window():
+    stats = CycleStats()
+    for s in (0.05, 0.07, 0.25):
+        stats.add(s)
+    io = ModbusIo(FakeClient(), default_map(), FakeClock(), 0.05)
+    assert summary(stats, io) == ("3 cycles, mean 123.3 ms, max 250.0 ms (budget 200 ms, "
+                                  "1 over), 0 polls, 0 failed, 0 faults, 0 moves sent")
+
+
+# --- the program on a bench -------------------------------------------------------------
+
+def bench_wiring(program: Path, modules: bool, timeout: float = 0.2) -> str:
+    bus_end = "io: {kind: internal}" if modules else "dead: {kind: pty}"
+    emulators = "emulators:\n  io: {kind: modbus_io, port: bus.io}\n" if modules else ""
+    return f"""
+bench: {{grace: 3}}
+wires:
+  bus:
+    baud: 9600
+    protocol: modbus
+    ends:
+      {bus_end}
+      plc: {{kind: pty}}
+  radio:
+    baud: 9600
+    ends:
+      mcu: {{kind: pty}}
+      robot: {{kind: pty}}
+{emulators}programs:
+  decision:
+    cmd: [python, -m, mcu.decision, --program, "{program}", --modbus, "{{ports.bus.plc}}",
+          --radio, "{{ports.radio.mcu}}", --rid, "1", --report, "1",
+          --timeout, "{timeout}"]
+    cwd: "{ROOT}"
+scenario:
+  - {{at: 2.0, set: io1.di0, value: 1, for: 0.3}}
+"""
+
+
+def capture(run_dir: Path, wire: str) -> list[dict]:
+    lines = (run_dir / "capture" / f"{wire}.jsonl").read_text().splitlines()
+    return [json.loads(line) for line in lines[1:] if line.strip()]
+
+
+def wait_for_file_text(path: Path, text: str, timeout: float) -> str:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        content = path.read_text() if path.exists() else ""
+        if text in content:
+            return content
+        time.sleep(0.1)  # the program's log file: there is nothing to wait on
+    raise AssertionError(f"{text!r} not in {path}:\n{content}")
+
+
+def test_doorbell_on_a_bench_sends_one_target(bench_process, tmp_path):
+    program = tmp_path / "doorbell.bin"
+    program.write_bytes(DOORBELL)
+    bp = bench_process(bench_wiring(program, modules=True, timeout=0.5))  # a loaded host
+    bp.wait_for("bench up")
+    log = bp.run_dir / "logs" / "decision.log"
+    wait_for_file_text(log, "move: target x=5000 y=3500 heading=45", timeout=30)
+    time.sleep(1.0)  # nothing more may follow
+    bp.proc.terminate()
+    assert bp.finish() == 0
+    # the ring as the program saw it: the first FC 02 reply with DI0 set
+    ring = next(c["t"] for c in capture(bp.run_dir, "bus") if c.get("from") == "io"
+                and c["hex"].startswith("010202") and int(c["hex"][6:8], 16) & 1)
+    sent = [c for c in capture(bp.run_dir, "radio") if c.get("from") == "mcu"]
+    decoder = dle.DleDecoder()
+    for c in sent:
+        decoder.feed(bytes.fromhex(c["hex"]))
+    frames = [radio.decode_message(f.payload) for f in decoder.frames()]
+    assert frames == [radio.DefineTarget(1, 5000, 3500, 45)]
+    assert 14.0 <= sent[0]["t"] - ring <= 16.0
+    text = log.read_text()
+    assert "total: " in text and "1 moves sent" in text.splitlines()[-1]
+
+
+def test_silent_modules_raise_a_comm_fault_and_the_cycle_goes_on(bench_process, tmp_path):
+    program = tmp_path / "doorbell.bin"
+    program.write_bytes(DOORBELL)
+    bp = bench_process(bench_wiring(program, modules=False).replace("scenario:\n", "")
+                       .replace("  - {at: 2.0, set: io1.di0, value: 1, for: 0.3}\n", ""))
+    bp.wait_for("bench up")
+    log = bp.run_dir / "logs" / "decision.log"
+    wait_for_file_text(log, "comm fault: module 1", timeout=10)
+    wait_for_file_text(log, "comm fault: module 2", timeout=10)
+    wait_for_file_text(log, "faults (comm fault)", timeout=10)
+    bp.proc.terminate()
+    assert bp.finish() == 0
+    text = log.read_text()
+    assert text.count("comm fault: module 1") == 1  # once per episode
+    assert "Traceback" not in text
+    last = text.splitlines()[-1]
+    assert last.startswith("decision: total: ") and "0 polls" in last
+    assert "2 faults (comm fault)" in last
+
+
+def test_program_reports_a_bad_map_and_a_bad_binary(tmp_path):
+    program, bad_map = tmp_path / "doorbell.bin", tmp_path / "io-map.yaml"
+    program.write_bytes(DOORBELL)
+    bad_map.write_text("I0: 1.di0\nA9: 2.ir0\n")
+    args = [sys.executable, "-m", "mcu.decision", "--modbus", "loop://", "--radio", "loop://"]
+    done = subprocess.run([*args, "--program", str(program), "--map", str(bad_map)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=30, check=False)
+    assert done.returncode == 1
+    assert f"decision: {bad_map}:2: unknown point 'A9'" in done.stderr
+    (tmp_path / "junk.bin").write_bytes(b"\x07\x07\x07")
+    done = subprocess.run([*args, "--program", str(tmp_path / "junk.bin")], cwd=ROOT,
+                          capture_output=True, text=True, timeout=30, check=False)
+    assert done.returncode == 1 and f"decision: {tmp_path / 'junk.bin'}: " in done.stderr
