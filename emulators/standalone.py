@@ -40,6 +40,8 @@ def parse_args(kind: str, argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--baud", type=int, default=9600)
     p.add_argument("--line", default="8N1", help="bytesize, parity, stop bits (e.g. 8N1)")
     p.add_argument("--no-pacing", action="store_true", help="deliver without UART pacing")
+    p.add_argument("--config", metavar="FILE",
+                   help="YAML mapping of emulator options (-o overrides single keys)")
     p.add_argument("--option", "-o", action="append", default=[], metavar="KEY=VALUE",
                    help="emulator option (value parsed as YAML)")
     p.add_argument("--run-dir", help="where the capture goes (default: a temporary dir)")
@@ -50,6 +52,15 @@ def parse_args(kind: str, argv: list[str] | None) -> argparse.Namespace:
 def one_wire(kind: str, args: argparse.Namespace) -> Wiring:
     """A wiring with one wire per emulator: ``internal`` end + the port (or TCP) end."""
     options: dict[str, Any] = {}
+    if args.config:
+        try:
+            with open(args.config, encoding="utf-8") as f:
+                loaded = yaml.safe_load(f) or {}
+        except (OSError, yaml.YAMLError) as e:
+            raise BenchError(f"--config {args.config}: {e}") from None
+        if not isinstance(loaded, dict):
+            raise BenchError(f"--config {args.config}: expected a mapping of options")
+        options.update(loaded)
     for item in args.option:
         key, sep, value = item.partition("=")
         if not sep:

@@ -377,3 +377,56 @@ def test_program_reports_a_bad_map_and_a_bad_binary(tmp_path):
     done = subprocess.run([*args, "--program", str(tmp_path / "junk.bin")], cwd=ROOT,
                           capture_output=True, text=True, timeout=30, check=False)
     assert done.returncode == 1 and f"decision: {tmp_path / 'junk.bin'}: " in done.stderr
+
+
+def test_a_module_unplugged_mid_run_faults_and_recovers(bench_process, tmp_path):
+    program = tmp_path / "doorbell.bin"
+    program.write_bytes(DOORBELL)
+    bp = bench_process(bench_wiring(program, modules=True, timeout=0.3))
+    bp.wait_for("bench up")
+    log = bp.run_dir / "logs" / "decision.log"
+    wait_for_file_text(log, "cycles", timeout=10)  # a first summary: it is polling
+    fault = subprocess.run([sys.executable, "-m", "bench", "fault", "bus", "--unplug", "2",
+                            "--run-dir", str(bp.run_dir)], capture_output=True, text=True,
+                           timeout=30, cwd=ROOT)
+    assert fault.returncode == 0, fault.stderr
+    wait_for_file_text(log, "comm fault: module 1", timeout=10)
+    wait_for_file_text(log, "comm restored: module 1", timeout=15)
+    bp.proc.terminate()
+    assert bp.finish() == 0
+    text = log.read_text()
+    assert "Traceback" not in text
+    assert text.index("comm fault: module 1") < text.index("comm restored: module 1")
+
+
+WATCHED_ROOM = """
+world:
+  people:
+    - {name: visitor, waypoints: [[-2500, 0], [2500, 0]], speed: 1000, loop: true}
+  sensors:
+    - {name: io1.di1, kind: motion, area: [[-3000, -1000], [3000, -1000], [3000, 1000],
+                                           [-3000, 1000]]}
+"""
+
+
+def test_with_a_person_moving_in_the_watched_room_no_target_is_sent(bench_process, tmp_path):
+    program = tmp_path / "doorbell.bin"
+    program.write_bytes(DOORBELL)
+    bp = bench_process(bench_wiring(program, modules=True, timeout=0.5) + WATCHED_ROOM)
+    bp.wait_for("bench up")
+    log = bp.run_dir / "logs" / "decision.log"
+    wait_for_file_text(log, "cycles", timeout=10)
+    # the ring is at 2 s; its 15 s watch ends at 17 s: wait past it
+    deadline = time.monotonic() + 19.0
+    while time.monotonic() < deadline:
+        assert "move: target" not in log.read_text()
+        time.sleep(0.5)  # watching the log for a move that must not come
+    bp.proc.terminate()
+    assert bp.finish() == 0
+    sent = [c for c in capture(bp.run_dir, "radio") if c.get("from") == "mcu"]
+    assert sent == []
+    assert "0 moves sent" in log.read_text().splitlines()[-1]
+    # the program did see the motion detector (DI1) and the ring (DI0) on the bus
+    replies = [int(c["hex"][6:8], 16) for c in capture(bp.run_dir, "bus")
+               if c.get("from") == "io" and c["hex"].startswith("010202")]
+    assert any(r & 2 for r in replies) and any(r & 1 for r in replies)

@@ -181,3 +181,51 @@ def test_converter_runs_standalone():
                           capture_output=True, text=True, timeout=30, cwd=ROOT, check=False)
     assert done.returncode == 0
     assert "python -m emulators.voice_converter" in done.stdout
+
+
+
+STOP_TO_MODBUS = """
+wires:
+  voice:
+    baud: 9600
+    ends:
+      pc: {kind: internal}
+      converter: {kind: internal}
+  bus:
+    baud: 9600
+    ends:
+      io: {kind: internal}
+      plc: {kind: pty}
+emulators:
+  pc: {kind: voice, port: voice.pc}
+  gateway:
+    kind: voice_converter
+    port: voice.converter
+    options: {commands: [STOP, GO], pulse: 0.5}
+  io:
+    kind: modbus_io
+    port: bus.io
+    options: {modules: {1: {model: dio16, di: {5: voice.STOP}}}}
+scenario:
+  - {at: 0.8, say: STOP}
+"""
+
+
+def test_a_spoken_stop_is_a_pulse_on_the_decision_mcus_modbus_input(bench_panel):
+    from pymodbus.client import ModbusSerialClient
+
+    tp = bench_panel(STOP_TO_MODBUS)
+    client = ModbusSerialClient(tp.port("bus.plc"), baudrate=9600, timeout=0.5, retries=0)
+    assert client.connect()
+    try:
+        seen = []
+        deadline = time.monotonic() + 4.0
+        while time.monotonic() < deadline:  # poll like the decision MCU does
+            reply = client.read_discrete_inputs(0, count=16, device_id=1)
+            seen.append(bool(reply.bits[5]))
+        # low, then high for the pulse, then low again
+        assert seen[0] is False and True in seen and seen[-1] is False
+        first = seen.index(True)
+        assert all(seen[first:first + 2]) and False in seen[first:]
+    finally:
+        client.close()
