@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 
 class BenchError(Exception):
     """Base of every error raised by the bench (config, endpoints, control)."""
@@ -13,3 +15,28 @@ class EndpointError(BenchError):
 
 class ControlError(BenchError):
     """A control-socket request failed (no bench running, unknown wire, bad value)."""
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One thing wrong with a file the bench reads, located at a line when known."""
+
+    source: str
+    line: int | None
+    path: str
+    message: str
+
+    def __str__(self) -> str:
+        where = self.source if self.line is None else f"{self.source}:{self.line}"
+        return f"{where}: {self.path}: {self.message}"
+
+
+class ProblemsError(BenchError):
+    """A file is unreadable or invalid; ``str()`` lists every problem, one per line."""
+
+    def __init__(self, problems: list[Problem]) -> None:
+        self.problems = list(problems)
+        super().__init__("\n".join(map(str, self.problems)))
+
+    def __reduce__(self):  # keep .problems when pickled (e.g. sent to another process)
+        return (type(self), (self.problems,))

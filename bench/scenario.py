@@ -29,7 +29,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from bench.errors import BenchError
+from bench.errors import Problem, ProblemsError
 from emulators.world import COORD_LIMIT, Person, World
 
 ACTIONS = ("set", "walk", "say")
@@ -47,27 +47,11 @@ Point = tuple[float, float]
 
 # --- Errors ------------------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class ScenarioProblem:
-    source: str
-    line: int | None
-    path: str
-    message: str
-
-    def __str__(self) -> str:
-        where = self.source if self.line is None else f"{self.source}:{self.line}"
-        return f"{where}: {self.path}: {self.message}"
+ScenarioProblem = Problem
 
 
-class ScenarioError(BenchError):
+class ScenarioError(ProblemsError):
     """A scenario is invalid; ``str()`` lists every problem, one per line."""
-
-    def __init__(self, problems: list[ScenarioProblem]) -> None:
-        self.problems = list(problems)
-        super().__init__("\n".join(map(str, self.problems)))
-
-    def __reduce__(self):
-        return (type(self), (self.problems,))
 
 
 class _Checker:

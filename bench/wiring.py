@@ -28,34 +28,14 @@ from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from bench.config import (ENDPOINT_KINDS, RESTART_POLICIES, BenchSettings, EmulatorSpec,
                           EndSpec, FaultSettings, ProgramSpec, WireSpec, Wiring)
-from bench.errors import BenchError
+from bench.errors import BenchError, Problem, ProblemsError
 from bench.files import UnreadableFile, read_text
 from bench.line import BYTESIZES, PARITIES, STOPBITS, LineSettings
 from emulators.world import yaml_lines
 
 
-@dataclass(frozen=True)
-class Problem:
-    """One thing wrong with a wiring file, located at a line."""
-
-    file: str
-    line: int
-    path: str
-    message: str
-
-    def __str__(self) -> str:
-        return f"{self.file}:{self.line}: {self.path}: {self.message}"
-
-
-class WiringError(BenchError):
+class WiringError(ProblemsError):
     """A wiring file is unreadable or invalid; ``str()`` lists every problem, one per line."""
-
-    def __init__(self, problems: list[Problem]) -> None:
-        self.problems = list(problems)
-        super().__init__("\n".join(map(str, self.problems)))
-
-    def __reduce__(self):  # keep .problems when pickled (e.g. sent to another process)
-        return (type(self), (self.problems,))
 
 
 # A valid placeholder: {ports.<wire>.<end>} or {run_dir}.

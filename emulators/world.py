@@ -27,7 +27,7 @@ import numpy as np
 import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
-from bench.errors import BenchError
+from bench.errors import Problem, ProblemsError
 from bench.files import UnreadableFile, read_text
 from emulators import physics
 from emulators.physics import OdometryModel, Pose
@@ -268,29 +268,11 @@ def _move(state: RobotState, segments: np.ndarray, circles: np.ndarray, dt: floa
 
 # --- Errors ------------------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class WorldProblem:
-    """One thing wrong with a world description."""
-
-    source: str
-    line: int | None
-    path: str
-    message: str
-
-    def __str__(self) -> str:
-        where = self.source if self.line is None else f"{self.source}:{self.line}"
-        return f"{where}: {self.path}: {self.message}"
+WorldProblem = Problem
 
 
-class WorldError(BenchError):
+class WorldError(ProblemsError):
     """A world description is unreadable or invalid; ``str()`` lists every problem."""
-
-    def __init__(self, problems: list[WorldProblem]) -> None:
-        self.problems = list(problems)
-        super().__init__("\n".join(map(str, self.problems)))
-
-    def __reduce__(self):  # keep .problems when pickled
-        return (type(self), (self.problems,))
 
 
 # --- Loader: plain data -> World ---------------------------------------------------------
