@@ -6,6 +6,9 @@ Two clocks share one small interface:
   event loop. A virtual-time loop can later stand in for it without touching its users.
 * :class:`MonotonicClock` — for blocking programs (``mcu/``, ``ground/``, CLI followers):
   ``time.monotonic`` and a blocking ``sleep``.
+* :class:`VirtualClock` — simulated time for the virtual rig (:mod:`bench.rig`): timers
+  fire in order as the caller advances time, so a run is deterministic and as fast as the
+  CPU allows.
 
 ``wall()`` is the only place wall-clock time is read (captures record it once, in their
 header, so monotonic timestamps can be related to real time).
@@ -14,6 +17,7 @@ header, so monotonic timestamps can be related to real time).
 from __future__ import annotations
 
 import asyncio
+import heapq
 import time
 from typing import Any, Callable, Protocol
 
@@ -72,3 +76,59 @@ class MonotonicClock:
     def sleep(self, delay: float) -> None:
         if delay > 0:
             time.sleep(delay)
+
+
+class _VirtualTimer:
+    __slots__ = ("cancelled",)
+
+    def __init__(self) -> None:
+        self.cancelled = False
+
+    def cancel(self) -> None:
+        self.cancelled = True
+
+
+class VirtualClock:
+    """Deterministic simulated time: timers fire in order when :meth:`run_until` advances.
+
+    It has :class:`LoopClock`'s timer interface (``call_at``/``call_later`` returning a
+    cancellable handle), so emulators and the simulation loop run on it unchanged; nothing
+    waits for real time. Timers due at the same instant fire in the order they were set.
+    ``wall()`` is a fixed epoch plus the simulated time, so captures stay reproducible.
+    """
+
+    EPOCH = 1_800_000_000.0
+
+    def __init__(self, start: float = 0.0) -> None:
+        self._now = start
+        self._queue: list[tuple[float, int, _VirtualTimer, Callable[..., Any], tuple]] = []
+        self._seq = 0
+
+    def now(self) -> float:
+        return self._now
+
+    def wall(self) -> float:
+        return self.EPOCH + self._now
+
+    def call_at(self, when: float, callback: Callable[..., Any], *args: Any) -> Timer:
+        handle = _VirtualTimer()
+        self._seq += 1
+        heapq.heappush(self._queue, (max(when, self._now), self._seq, handle, callback, args))
+        return handle
+
+    def call_later(self, delay: float, callback: Callable[..., Any], *args: Any) -> Timer:
+        return self.call_at(self._now + delay, callback, *args)
+
+    def next_time(self) -> float | None:
+        """When the earliest live timer is due (None: no timer)."""
+        while self._queue and self._queue[0][2].cancelled:
+            heapq.heappop(self._queue)
+        return self._queue[0][0] if self._queue else None
+
+    def run_until(self, when: float) -> None:
+        """Fire every timer due up to ``when`` (including those they set), then stand at it."""
+        while (due := self.next_time()) is not None and due <= when:
+            _, _, handle, callback, args = heapq.heappop(self._queue)
+            self._now = due
+            callback(*args)
+        self._now = max(self._now, when)

@@ -34,7 +34,8 @@ from emulators.physics import OdometryModel, Pose
 from emulators.robots import BODIES, RobotBody
 
 __all__ = ["Pose", "Segment", "Polygon", "Room", "Person", "RobotState", "World",
-           "WorldError", "WorldProblem", "load_world_file", "parse_world", "yaml_lines"]
+           "WorldError", "WorldProblem", "load_world_file", "parse_world", "read_yaml",
+           "yaml_lines"]
 
 Point = tuple[float, float]
 
@@ -624,18 +625,28 @@ def _yaml_problem(source: str, text: str, e: Exception) -> WorldProblem:
     return WorldProblem(source, 1, "(document)", f"invalid YAML: {e}")
 
 
-def parse_world(text: str, source: str = "world.yaml") -> World:
-    """A World from YAML ``text`` whose top-level keys are those of ``world:``."""
+def read_yaml(text: str, source: str) -> tuple[Any, dict[str, int], list[Problem]]:
+    """YAML ``text`` as plain data, its path → line index, and its problems (a syntax error:
+    data None; duplicate keys: the last one is kept). Shared by every YAML file the bench
+    and its programs read, so they all report ``file:line: path: message`` alike."""
     try:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
         data = None if node is None else yaml.SafeLoader("").construct_document(node)
     except (yaml.YAMLError, RecursionError) as e:
-        raise WorldError([_yaml_problem(source, text, e)]) from None
+        return None, {}, [_yaml_problem(source, text, e)]
     lines, dups = _index(node, "") if node is not None else ({}, [])
+    problems = [Problem(source, line, path, f"duplicate key {key!r} (first at line {first})")
+                for path, key, line, first in dups]
+    return data, lines, problems
+
+
+def parse_world(text: str, source: str = "world.yaml") -> World:
+    """A World from YAML ``text`` whose top-level keys are those of ``world:``."""
+    data, lines, problems = read_yaml(text, source)
+    if data is None and problems:
+        raise WorldError(problems)
     ck = _Checker(source, lines, "")
-    for path, key, line, first in dups:
-        ck.problems.append(WorldProblem(source, line, path,
-                                        f"duplicate key {key!r} (first at line {first})"))
+    ck.problems.extend(problems)
     return _load(data, ck)
 
 

@@ -20,19 +20,25 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import sys
 from dataclasses import dataclass, field
-from types import FrameType
 from typing import Protocol
 
 import serial
 
 from bench.clock import Clock, MonotonicClock
 from bench.errors import BenchError
+from bench.stop import StopFlag
 from ground.pheromap import CELL_MM, PheroMap, load_map
-from ground.pheromone import (DEFAULT_APERTURE, DEFAULT_SIGMA, IMPLEMENTATIONS, Compute, Grid,
-                              check_parameters, implementation)
+from ground.pheromone import (
+    DEFAULT_APERTURE,
+    DEFAULT_SIGMA,
+    IMPLEMENTATIONS,
+    Compute,
+    Grid,
+    check_parameters,
+    implementation,
+)
 from ground.pheromone.field import FIT_RULES, Fit, PheromoneField, auto_scale, make_fit
 from wires import radio
 from wires.base import FrameError
@@ -135,16 +141,6 @@ class Port(Protocol):
     def write(self, data: bytes) -> int | None: ...
 
 
-class StopFlag:
-    """A flag set by SIGTERM/SIGINT; the loop looks at it between reads."""
-
-    def __init__(self) -> None:
-        self.requested = False
-
-    def __call__(self, signum: int, frame: FrameType | None) -> None:
-        self.requested = True
-
-
 def serve(port: Port, service: PheromoneService, stop: StopFlag,
           decoder: DleDecoder | None = None) -> DleDecoder:
     """Answer frames from ``port`` until ``stop`` is requested; return the decoder."""
@@ -243,9 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     except (BenchError, ValueError, serial.SerialException) as e:
         log.error("%s", e)
         return 1
-    stop = StopFlag()
-    signal.signal(signal.SIGTERM, stop)
-    signal.signal(signal.SIGINT, stop)
+    stop = StopFlag().install()
     log.info("%s", describe(service, args.port))
     decoder = DleDecoder()
     status = 0

@@ -20,17 +20,16 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import FrameType
 from typing import Any, Protocol
 
 from pymodbus.exceptions import ModbusException
 
 from bench.clock import MonotonicClock
+from bench.stop import StopFlag
 from mcu.io_map import IoMap, MapError, Point, load_map
 from mcu.rdpl.vm import Machine, MoveCommand, ProgramError, TickSource
 from wires import radio
@@ -262,16 +261,6 @@ def summary(stats: CycleStats, io: ModbusIo, last: bool = False) -> str:
             f"{stats.moves} moves sent")
 
 
-class StopFlag:
-    """Set by SIGTERM/SIGINT; the loop looks at it once per cycle."""
-
-    def __init__(self) -> None:
-        self.requested = False
-
-    def __call__(self, signum: int, frame: FrameType | None) -> None:
-        self.requested = True
-
-
 class RadioPort(Protocol):
     def write(self, data: bytes) -> int | None: ...
 
@@ -362,9 +351,7 @@ def main(argv: list[str] | None = None) -> int:
         radio_port.close()
         return 1
     io = ModbusIo(client, io_map, clock, args.cycle)
-    stop = StopFlag()
-    signal.signal(signal.SIGTERM, stop)
-    signal.signal(signal.SIGINT, stop)
+    stop = StopFlag().install()
     log.info("running %s (%d bytes): modbus %s at %d baud, modules %s, radio %s, rid %d, "
              "cycle %g s", args.program, len(program), args.modbus, args.baud,
              ", ".join(map(str, io_map.modules())) or "none", args.radio, args.rid,

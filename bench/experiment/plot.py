@@ -1,0 +1,117 @@
+"""Experiment figures: trajectories over the pheromone map, as in the thesis's Fig 7.7-7.13.
+
+matplotlib is imported inside :func:`trajectory_png` (it is slow to import); figures use
+``matplotlib.figure.Figure`` with the Agg canvas, never pyplot or a display.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from ground.map_editor import extent_m, map_rgb
+from ground.pheromap import PheroMap
+
+__all__ = ["trajectory_png"]
+
+ARROW_M = 0.3  # length of the start-pose arrow, m
+MARGIN_M = 0.2  # m of space added on a side where something drawn lies outside the map
+WALL_COLOUR = "0.15"
+PEOPLE_COLOUR = "0.55"
+
+
+def trajectory_png(out: str, *, title: str, pmap: PheroMap | None = None,
+                   segments: np.ndarray | None = None,
+                   runs: Sequence[tuple[str, np.ndarray]] = (),
+                   path: np.ndarray | None = None,
+                   goals: Sequence[tuple[float, float]] = (),
+                   people: Sequence[tuple[str, np.ndarray]] = (),
+                   start_pose: tuple[float, float, float] | None = None,
+                   size: tuple[float, float] = (7, 7)) -> None:
+    """Write a PNG of runs over the map to ``out`` (axes in metres; inputs in mm).
+
+    ``pmap`` is drawn underneath in the map editor's colours (outlined in light grey);
+    ``segments`` ``(N, 4)`` (x1 y1 x2 y2, e.g. ``Room.segments()``) as dark lines; ``path``
+    (the trail, ``(M, 2)``) dashed; each run ``(label, xy (K, 2))`` as a coloured line in
+    the legend; ``goals`` as crosses; each person ``(name, xy (P, 2))`` as a thin grey line;
+    ``start_pose`` ``(x, y, th°)`` as an arrow. The view is the map grown to include
+    everything drawn.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.collections import LineCollection
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Rectangle
+
+    fig = Figure(figsize=size)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    xs: list[np.ndarray] = []
+    ys: list[np.ndarray] = []
+
+    def keep(xy_m: np.ndarray) -> None:
+        if xy_m.size:
+            xs.append(xy_m[:, 0])
+            ys.append(xy_m[:, 1])
+
+    if pmap is not None:
+        left, right, bottom, top = extent_m(pmap)
+        ax.imshow(map_rgb(pmap.values), extent=(left, right, bottom, top), origin="upper",
+                  interpolation="nearest", zorder=0)
+        ax.add_patch(Rectangle((left, bottom), right - left, top - bottom, fill=False,
+                               edgecolor="0.7", linewidth=0.8, zorder=1))
+        keep(np.array([[left, bottom], [right, top]]))
+    if segments is not None:
+        segs = np.asarray(segments, dtype=float).reshape(-1, 4) / 1000
+        if len(segs):
+            ax.add_collection(LineCollection(segs.reshape(-1, 2, 2), colors=WALL_COLOUR,
+                                             linewidths=2.0, zorder=2))
+            keep(segs.reshape(-1, 2))
+    for name, xy in people:
+        p = np.asarray(xy, dtype=float).reshape(-1, 2) / 1000
+        ax.plot(p[:, 0], p[:, 1], color=PEOPLE_COLOUR, linewidth=0.7, zorder=3)
+        if len(p):
+            ax.annotate(name, p[0], fontsize="x-small", color=PEOPLE_COLOUR)
+        keep(p)
+    if path is not None:
+        p = np.asarray(path, dtype=float).reshape(-1, 2) / 1000
+        ax.plot(p[:, 0], p[:, 1], color="tab:green", linestyle="--", linewidth=1.2,
+                label="trail", zorder=4)
+        keep(p)
+    for label, xy in runs:
+        p = np.asarray(xy, dtype=float).reshape(-1, 2) / 1000
+        ax.plot(p[:, 0], p[:, 1], linewidth=1.4, label=label, zorder=5)
+        keep(p)
+    if goals:
+        g = np.asarray(goals, dtype=float).reshape(-1, 2) / 1000
+        ax.plot(g[:, 0], g[:, 1], marker="x", markersize=10, markeredgewidth=2,
+                color="tab:red", linestyle="none", label="goal", zorder=6)
+        keep(g)
+    if start_pose is not None:
+        x, y, th = start_pose[0] / 1000, start_pose[1] / 1000, math.radians(start_pose[2])
+        dx, dy = ARROW_M * math.cos(th), ARROW_M * math.sin(th)
+        ax.annotate("", xy=(x + dx, y + dy), xytext=(x, y), zorder=7,
+                    arrowprops={"arrowstyle": "-|>", "color": "black", "linewidth": 1.5})
+        keep(np.array([[x, y], [x + dx, y + dy]]))
+
+    if xs:
+        allx, ally = np.concatenate(xs), np.concatenate(ys)
+        pad = 0.0 if pmap is not None else MARGIN_M
+        lo_x, hi_x = float(allx.min()) - pad, float(allx.max()) + pad
+        lo_y, hi_y = float(ally.min()) - pad, float(ally.max()) + pad
+        if pmap is not None:  # the map's extent plus a margin for anything outside it
+            left, right, bottom, top = extent_m(pmap)
+            lo_x -= MARGIN_M if lo_x < left else 0.0
+            hi_x += MARGIN_M if hi_x > right else 0.0
+            lo_y -= MARGIN_M if lo_y < bottom else 0.0
+            hi_y += MARGIN_M if hi_y > top else 0.0
+        ax.set_xlim(lo_x, hi_x)
+        ax.set_ylim(lo_y, hi_y)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper right", fontsize="small")
+    fig.savefig(out, dpi=100)

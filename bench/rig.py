@@ -1,0 +1,167 @@
+"""The virtual rig: the whole robot side of the PRA in one process, on simulated time.
+
+Pioneer emulator + world + simulation loop, pheromone server and kinematic MCU core, joined
+by byte pipes that take the UART's time (10 bits per byte at the wire's baud), all timed by
+one :class:`~bench.clock.VirtualClock`. The parts are the very objects the bench and the
+programs run (:class:`~emulators.pioneer_sip.PioneerDevice`,
+:class:`~ground.pheromone_server.PheromoneService`,
+:class:`~mcu.kin.core.KinematicCore`); only the ports and the clock differ. A minute of
+robot time runs in a few seconds of CPU, and the same inputs give the same trajectory.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bench.clock import VirtualClock
+from bench.simulation import Simulation
+from emulators.pioneer_sip import PioneerDevice
+from emulators.world import World
+from ground.pheromone_server import PheromoneService
+from mcu.kin.config import KinConfig
+from mcu.kin.core import KinematicCore
+from wires import radio
+from wires.dle import DleDecoder
+
+BITS_PER_BYTE = 10  # 8N1
+
+
+class Pipe:
+    """One direction of a serial line: bytes arrive after their wire time, in order."""
+
+    name = "rig"
+
+    def __init__(self, clock: VirtualClock, baud: int, deliver: Callable[[bytes], None],
+                 latency: float = 0.0) -> None:
+        self.clock, self.baud, self.deliver, self.latency = clock, baud, deliver, latency
+        self.connected = True
+        self.bytes = 0
+        self._free = 0.0  # when the line is idle again
+
+    def write(self, data: bytes) -> None:
+        if not data or not self.connected:
+            return
+        self.bytes += len(data)
+        start = max(self.clock.now(), self._free)
+        self._free = start + len(data) * BITS_PER_BYTE / self.baud
+        self.clock.call_at(self._free + self.latency, self._arrive, bytes(data))
+
+    def _arrive(self, data: bytes) -> None:
+        if self.connected:
+            self.deliver(data)
+
+
+@dataclass
+class Sample:
+    t: float
+    x: float
+    y: float
+    th: float
+    state: int
+    contact: bool
+
+
+@dataclass
+class Rig:
+    """Build with a world, a kinematic configuration and (trail mode) a pheromone service."""
+
+    world: World
+    config: KinConfig
+    service: PheromoneService | None = None
+    robot: str = "robot"
+    baud: int = 9600
+    radio_baud: int = 9600
+    server_delay: float = 0.005   # s the server takes per query (measured: ~1-5 ms)
+    sample_every: float = 0.1
+    pioneer_options: dict = field(default_factory=dict)
+    seed: int = 1
+
+    def __post_init__(self) -> None:
+        self.clock = VirtualClock()
+        self.device = PioneerDevice({"robot": self.robot, **self.pioneer_options}, self.world,
+                                    seed=self.seed)
+        self.samples: list[Sample] = []
+        self.heard: list[radio.Message] = []   # everything the robot sent on the radio
+        self.server_up = True
+        self._server_rx = DleDecoder()
+        self._ground_rx = DleDecoder()
+        c = self.clock
+        self.core = KinematicCore(self.config, self._to_pioneer, self._to_radio)
+        self.down = Pipe(c, self.baud, lambda d: self.core.pioneer_bytes(d, c.now()))
+        self.up = Pipe(c, self.baud, self.device.receive)
+        self.radio_down = Pipe(c, self.radio_baud, lambda d: self.core.radio_bytes(d, c.now()))
+        self.radio_up = Pipe(c, self.radio_baud, self._on_air)
+        self.device.attach(self.down, c)  # type: ignore[arg-type]
+        self.sim = Simulation(self.world, c, self.world.dt)  # type: ignore[arg-type]
+        self.sim.add(self.device)
+        self.sim.start()
+        c.call_at(0.0, self._tick)
+        c.call_at(0.0, self._sample)
+
+    # --- wiring ---
+    def _to_pioneer(self, data: bytes) -> None:
+        self.up.write(data)
+
+    def _to_radio(self, data: bytes) -> None:
+        self.radio_up.write(data)
+
+    def _on_air(self, data: bytes) -> None:
+        """The robot's radio bytes reach the server and the ground station."""
+        self._ground_rx.feed(data)
+        for frame in self._ground_rx.frames():
+            try:
+                self.heard.append(radio.decode_message(frame.payload))
+            except Exception:  # noqa: BLE001 - a malformed frame is counted by the codec
+                pass
+        if self.service is None:
+            return
+        self._server_rx.feed(data)
+        for frame in self._server_rx.frames():
+            reply = self.service.handle(frame.payload)
+            if reply is not None and self.server_up:
+                self.clock.call_later(self.server_delay, self.radio_down.write, reply)
+
+    def send_ground(self, message: radio.Message) -> None:
+        """A ground-station frame on the radio (e.g. a DefineTarget)."""
+        self.radio_down.write(radio.frame(message))
+
+    def _tick(self) -> None:
+        self.core.poll(self.clock.now())
+        self.clock.call_later(self.config.tick, self._tick)
+
+    def _sample(self) -> None:
+        s = self.truth
+        self.samples.append(Sample(self.clock.now(), s.pose.x, s.pose.y, s.pose.th,
+                                   self.core.nav.state, bool(s.contact)))
+        self.clock.call_later(self.sample_every, self._sample)
+
+    @property
+    def truth(self):
+        return self.world.robots[self.robot]
+
+    def run_until(self, t: float) -> None:
+        self.clock.run_until(t)
+
+    def run_while(self, busy: Callable[[], bool], timeout: float, step: float = 0.1) -> bool:
+        """Advance until ``busy()`` is false (True) or ``timeout`` s of robot time (False)."""
+        end = self.clock.now() + timeout
+        while self.clock.now() < end:
+            if not busy():
+                return True
+            self.clock.run_until(min(end, self.clock.now() + step))
+        return not busy()
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t, xy, th) of the recorded true trajectory."""
+        t = np.array([s.t for s in self.samples])
+        xy = np.array([(s.x, s.y) for s in self.samples]).reshape(-1, 2)
+        th = np.array([s.th for s in self.samples])
+        return t, xy, th
+
+    def contacts(self) -> int:
+        """Contact episodes: samples where the body touches something after not touching."""
+        flags = [s.contact for s in self.samples]
+        return sum(1 for a, b in zip([False, *flags], flags) if b and not a)

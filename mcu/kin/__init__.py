@@ -1,0 +1,1 @@
+"""The kinematic MCU's parts: pure algorithms and links (docs/kinematic.md)."""

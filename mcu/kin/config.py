@@ -1,0 +1,188 @@
+"""The kinematic MCU's configuration: the constants the thesis leaves out, with defaults.
+
+Every value has a default (the table in ``docs/kinematic.md`` gives each one's source or
+reason); a ``--config kin.yaml`` file overrides any of them. Errors read
+``kin.yaml:LINE: path: message``, every problem at once, as for every file the bench reads.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+from bench.errors import Problem, ProblemsError
+from bench.files import UnreadableFile, read_text
+from emulators.world import read_yaml
+from mcu.kin.fuzzy import FuzzyParams
+from mcu.kin.rebound import DEFAULT_K, DEFAULT_SPTAB, bubble_limits
+
+MODES = ("trail", "goal")
+
+
+class ConfigError(ProblemsError):
+    """A configuration file is unreadable or invalid."""
+
+
+@dataclass(frozen=True)
+class KinConfig:
+    mode: str = "trail"           # trail: follow the pheromone trail; goal: straight to it
+    rid: int = 1                  # robot id on the radio
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0)  # map pose of the odometry origin
+    dt: float = 0.2               # s: DELTA_T, one navigation step (thesis 7.4)
+    tick: float = 0.01            # s: the main loop's timer tick
+    reply_budget: float = 0.15    # s a pheromone reply may take before it is a miss
+    misses: int = 3               # consecutive misses → safe stop until replies return
+    heartbeat: float = 0.5        # s between PULSEs (HEARTBEAT)
+    sync_step: float = 1.0        # s: longest wait per start-up step (thesis: 1 s)
+    sip_timeout: float = 2.0      # s without a SIP → sync again
+    near: int = 300               # mm: NEAR, arrival radius
+    detour: int = 1000            # mm: DETOUR, length of a rebound leg
+    angular_limit: int = 10       # deg: a HEAD turn is done within this
+    goal_gain: float = 2.0        # go-to-goal: e = gain × heading error (deg)
+    turn_timeout: float = 8.0     # s: a HEAD turn not done by then is sent again
+    stall_backoff: int = 200      # mm backed up after a stall
+    reaim_on_full_turn: bool = True  # goal mode: H/L wheel pair → stop and re-aim (HEAD)
+    early_return: bool = True     # end a detour once the goal's direction reads free
+    fuzzy: FuzzyParams = field(default_factory=FuzzyParams)
+    bubble_k: tuple[float, ...] = DEFAULT_K  # K_i of the sensitivity bubble (Fig 6.7)
+    bubble_speed: float = 300.0   # mm/s: V of K_i·V·Δt
+    limit: tuple[int, ...] | None = None  # cm: LIMIT[0..7]; None: from the bubble
+    sptab: tuple[int, ...] = DEFAULT_SPTAB
+    kick: tuple[int, int] = (45, -50)  # added when the obstacle is straight ahead
+    straight: int = 30            # deg: |rebound| below this counts as straight ahead
+    report: float = 1.0           # s between progress lines
+
+    @property
+    def limits(self) -> tuple[int, ...]:
+        """LIMIT[i] in cm: the explicit table, or K_i·V·Δt."""
+        if self.limit is not None:
+            return self.limit
+        return bubble_limits(self.bubble_k, self.bubble_speed, self.dt)
+
+
+def _number(low: float | None = None, high: float | None = None, integer: bool = False,
+            positive: bool = False) -> Callable[[Any], Any]:
+    def check(v: Any) -> Any:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"expected a number, got {v!r}")
+        if integer and not (isinstance(v, int) or float(v).is_integer()):
+            raise ValueError(f"expected an integer, got {v!r}")
+        if positive and not v > 0:
+            raise ValueError(f"must be > 0, got {v!r}")
+        if (low is not None and v < low) or (high is not None and v > high):
+            raise ValueError(f"must be between {low} and {high}, got {v!r}")
+        return int(v) if integer else float(v)
+    return check
+
+
+def _numbers(count: int | None, item: Callable[[Any], Any]) -> Callable[[Any], Any]:
+    def check(v: Any) -> Any:
+        if not isinstance(v, list):
+            raise ValueError(f"expected a list, got {v!r}")
+        if count is not None and len(v) != count:
+            raise ValueError(f"expected {count} numbers, got {len(v)}")
+        return tuple(item(x) for x in v)
+    return check
+
+
+def _choice(options: tuple[str, ...]) -> Callable[[Any], Any]:
+    def check(v: Any) -> Any:
+        if v not in options:
+            raise ValueError(f"expected one of {', '.join(options)}, got {v!r}")
+        return v
+    return check
+
+
+def _flag(v: Any) -> bool:
+    if not isinstance(v, bool):
+        raise ValueError(f"expected true or false, got {v!r}")
+    return v
+
+
+def _optional(check: Callable[[Any], Any]) -> Callable[[Any], Any]:
+    return lambda v: None if v is None else check(v)
+
+
+_int = _number(integer=True)
+_CHECKS: Mapping[str, Callable[[Any], Any]] = {
+    "mode": _choice(MODES), "rid": _number(0, 255, integer=True),
+    "start": _numbers(3, _number()), "dt": _number(0.01, 5.0), "tick": _number(0.001, 0.1),
+    "reply_budget": _number(positive=True), "misses": _number(1, 1000, integer=True),
+    "heartbeat": _number(0.05, 10.0), "sync_step": _number(0.01, 10.0),
+    "sip_timeout": _number(0.1, 60.0), "near": _number(1, 100000, integer=True),
+    "detour": _number(1, 100000, integer=True), "angular_limit": _number(1, 180, integer=True),
+    "goal_gain": _number(positive=True), "turn_timeout": _number(0.5, 600.0),
+    "stall_backoff": _number(0, 5000, integer=True), "reaim_on_full_turn": _flag,
+    "early_return": _flag, "bubble_k": _numbers(8, _number(0, 1000)),
+    "bubble_speed": _number(positive=True),
+    "limit": _optional(_numbers(8, _number(0, 500, integer=True))),
+    "sptab": _numbers(8, _number(-100, 100, integer=True)),
+    "kick": _numbers(2, _number(-180, 180, integer=True)), "straight": _number(0, 180),
+    "report": _number(0.1, 3600.0),
+}
+_FUZZY_KEYS = tuple(f.name for f in fields(FuzzyParams))
+
+
+def from_mapping(data: Any, source: str = "config", lines: Mapping[str, int] | None = None,
+                 problems: list[Problem] | None = None) -> KinConfig:
+    """A KinConfig from plain data (the file's mapping); raises ConfigError."""
+    lines = lines or {}
+    problems = list(problems or [])
+
+    def err(path: str, message: str) -> None:
+        problems.append(Problem(source, lines.get(path), path, message))
+
+    values: dict[str, Any] = {}
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        err("(document)", f"expected a mapping of settings, got {type(data).__name__}")
+        data = {}
+    for key, raw in data.items():
+        if key == "fuzzy":
+            values["fuzzy"] = _fuzzy(raw, err)
+        elif key not in _CHECKS:
+            err(str(key), "unknown setting (expected one of: "
+                          f"{', '.join(sorted([*_CHECKS, 'fuzzy']))})")
+        else:
+            try:
+                values[key] = _CHECKS[key](raw)
+            except ValueError as e:
+                err(key, str(e))
+    if problems:
+        raise ConfigError(sorted(problems, key=lambda p: p.line or 0))
+    return replace(KinConfig(), **{k: v for k, v in values.items() if v is not ...})
+
+
+def _fuzzy(raw: Any, err: Callable[[str, str], None]) -> Any:
+    if not isinstance(raw, dict):
+        err("fuzzy", f"expected a mapping, got {raw!r}")
+        return ...
+    unknown = sorted(set(map(str, raw)) - set(_FUZZY_KEYS))
+    for key in unknown:
+        err(f"fuzzy.{key}", f"unknown setting (expected one of: {', '.join(_FUZZY_KEYS)})")
+    if unknown:
+        return ...
+    try:
+        return FuzzyParams(**raw)
+    except (TypeError, ValueError) as e:
+        err("fuzzy", str(e))
+        return ...
+
+
+def parse_config(text: str, source: str = "kin.yaml") -> KinConfig:
+    data, lines, problems = read_yaml(text, source)
+    if data is None and problems:
+        raise ConfigError(problems)
+    return from_mapping(data, source, lines, problems)
+
+
+def load_config(path: str | os.PathLike) -> KinConfig:
+    source = os.fsdecode(path)
+    try:
+        text = read_text(path)
+    except UnreadableFile as e:
+        raise ConfigError([Problem(source, e.line, "(document)", e.message)]) from None
+    return parse_config(text, source)

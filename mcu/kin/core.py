@@ -1,0 +1,208 @@
+"""The kinematic MCU without its ports: Pioneer bytes and radio bytes in, bytes out.
+
+:class:`KinematicCore` joins the parts the way Annex C's ``main`` does (L9690-10250):
+the ARCOS link (:mod:`mcu.kin.link`) on usart1, the radio (DLE frames of
+:mod:`wires.radio`) on usart0, and every Δt one step of the navigator
+(:mod:`mcu.kin.navigator`). In trail mode each step starts with a pheromone query; the step
+runs when the reply arrives or, ``reply_budget`` s later, counts a miss (the wheels keep
+their last setting). After ``misses`` misses in a row the robot is stopped — a silent
+pheromone server is a safe stop — and it goes on when replies come back.
+
+Frames: SIP odometry starts at (0, 0, 0) where the robot was switched on; ``start`` is that
+point's pose on the map, so queries and targets are in map coordinates and HEAD set-points
+are turned back into the odometry frame before they are sent.
+
+The core reads no clock: every entry point takes ``now``. The same object runs in the
+program (:mod:`mcu.kinematic`) on real ports and in the virtual rig (:mod:`bench.rig`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from mcu.kin.config import KinConfig
+from mcu.kin.link import ArcosLink, LinkSettings
+from mcu.kin.navigator import IDLE, Action, MapPose, Navigator
+from wires import radio
+from wires.arcos import Cmd, vel2_arg
+from wires.base import FrameError
+from wires.dle import DleDecoder
+
+
+@dataclass
+class RadioStats:
+    queries: int = 0
+    replies: int = 0
+    misses: int = 0         # replies that did not come within the budget
+    late: int = 0           # replies that came after their budget
+    losses: int = 0         # server-lost episodes (safe stops)
+    commands: int = 0       # ground/decision commands obeyed
+    malformed: int = 0      # payloads wires.radio rejected
+    rtt_max: float = 0.0    # s, the slowest reply within budget
+
+
+def _signed_units(byte: int) -> int:
+    return byte - 0x100 if byte & 0x80 else byte
+
+
+class KinematicCore:
+    def __init__(self, config: KinConfig, send_pioneer: Callable[[bytes], None],
+                 send_radio: Callable[[bytes], None]) -> None:
+        self.config = config
+        self.link = ArcosLink(send_pioneer, LinkSettings(config.sync_step, config.heartbeat,
+                                                         config.sip_timeout))
+        self.nav = Navigator(config)
+        self._send_radio = send_radio
+        self.radio_decoder = DleDecoder()
+        self.radio = RadioStats()
+        self.reading: tuple[int, int] | None = None   # last (PL, PR)
+        self.server_lost = False
+        self.cycles = 0
+        self._next_cycle: float | None = None
+        self._pending: float | None = None    # deadline of the query in flight
+        self._sent_at = 0.0
+        self._fresh: tuple[int, int] | None = None
+        self._misses = 0
+        sx, sy, sth = config.start
+        self._origin = (sx, sy, sth, math.cos(math.radians(sth)), math.sin(math.radians(sth)))
+
+    # --- frames ---
+    @property
+    def pose(self) -> MapPose:
+        """The map pose from the last SIP's odometry and ``start``."""
+        r = self.link.robot
+        sx, sy, sth, c, s = self._origin
+        return MapPose(sx + c * r.x - s * r.y, sy + s * r.x + c * r.y,
+                       round(sth + r.heading) % 360)
+
+    # --- bytes in ---
+    def pioneer_bytes(self, data: bytes, now: float) -> None:
+        self.link.feed(data, now)
+
+    def radio_bytes(self, data: bytes, now: float) -> None:
+        self.radio_decoder.feed(data)
+        for frame in self.radio_decoder.frames():
+            try:
+                message = radio.decode_message(frame.payload)
+            except FrameError:
+                self.radio.malformed += 1
+                continue
+            if radio.addressed_to(message, self.config.rid):
+                self._on_message(message, now)
+
+    def _on_message(self, message: radio.Message, now: float) -> None:
+        rid = self.config.rid
+        if isinstance(message, radio.PheromoneReply):
+            if self._pending is None:
+                self.radio.late += 1
+            else:
+                self._fresh = (message.left, message.right)
+                self.radio.rtt_max = max(self.radio.rtt_max, now - self._sent_at)
+            return
+        self.radio.commands += 1
+        if isinstance(message, radio.DefineTarget):
+            self.nav.define_target(message.x, message.y, message.heading)
+        elif isinstance(message, radio.Stop):
+            self.nav.stop()
+            self.nav.actions.append(Action("halt"))  # the thesis sends the pair twice
+        elif isinstance(message, radio.Restart):
+            self._send_radio(radio.frame(radio.RestartAck(rid)))
+            self.nav.stop()
+            self.link.start(now)
+        elif isinstance(message, radio.ReportSonar):
+            ranges = tuple(min(v, 0xFFFF) for v in self.link.robot.sonar)
+            self._send_radio(radio.frame(radio.SonarReport(rid, ranges)))
+        elif isinstance(message, radio.Echo):
+            self._send_radio(radio.frame(radio.EchoReply(rid, message.data)))
+        else:
+            self.radio.commands -= 1  # robot → ground traffic from another robot
+        self._flush(now)
+
+    # --- the main loop's tick ---
+    def poll(self, now: float) -> None:
+        """One pass of the main loop: link timers, then the Δt step when it is due."""
+        self.link.poll(now)
+        if self._pending is not None and (self._fresh is not None or now >= self._pending):
+            self._finish_query(now)
+        if self._next_cycle is None or now - self._next_cycle > self.config.dt:
+            self._next_cycle = now  # first pass, or back from a stall: restart the grid
+        if now >= self._next_cycle:
+            self._next_cycle += self.config.dt
+            self._cycle(now)
+        self._flush(now)
+
+    def _cycle(self, now: float) -> None:
+        self.cycles += 1
+        if not self.link.up:
+            return
+        if self.config.mode == "trail" and self.nav.state != IDLE:
+            if self._pending is None:
+                p = self.pose
+                self._send_radio(radio.frame(radio.PheromoneQuery(
+                    self.config.rid, _clamp16(p.x), _clamp16(p.y), p.heading)))
+                self.radio.queries += 1
+                self._sent_at, self._fresh = now, None
+                self._pending = now + self.config.reply_budget
+            return
+        self._step(now, None)
+
+    def _finish_query(self, now: float) -> None:
+        reading, self._fresh, self._pending = self._fresh, None, None
+        if reading is None:
+            self.radio.misses += 1
+            self._misses += 1
+            if self._misses >= self.config.misses and not self.server_lost:
+                self.server_lost = True
+                self.radio.losses += 1
+                self.nav.actions += [Action("halt"), Action("wheels", (0, 0))]
+            return
+        self.radio.replies += 1
+        self._misses = 0
+        self.server_lost = False
+        self.reading = reading
+        self._step(now, reading)
+
+    def _step(self, now: float, reading: tuple[int, int] | None) -> None:
+        r = self.link.robot
+        self.nav.step(now, self.pose, r.sonar, r.stall, reading)
+
+    # --- bytes out ---
+    def _flush(self, now: float) -> None:
+        for action in self.nav.actions:
+            self._act(action)
+        self.nav.actions.clear()
+        for report in self.nav.reports:
+            self._send_radio(radio.frame(report))
+        self.nav.reports.clear()
+
+    def _act(self, action: Action) -> None:
+        link = self.link
+        if action.kind == "head":
+            odo = (float(action.value) - self.config.start[2]) % 360  # type: ignore[arg-type]
+            link.command(Cmd.HEAD, round(odo) % 360)
+        elif action.kind == "wheels":
+            vl, vr = action.value  # type: ignore[misc]
+            link.command(Cmd.VEL2, vel2_arg(_signed_units(vl), _signed_units(vr)))
+        elif action.kind == "halt":
+            link.command(Cmd.RVEL, 0)
+            link.command(Cmd.MOVE, 0)
+        elif action.kind == "back":
+            link.command(Cmd.MOVE, -int(action.value))  # type: ignore[call-overload]
+
+    # --- reporting ---
+    def status(self) -> dict[str, object]:
+        p, r, n = self.pose, self.link.robot, self.nav
+        return {"state": n.state_name, "link": "up" if self.link.up else "syncing",
+                "x": round(p.x), "y": round(p.y), "heading": p.heading,
+                "v": round((r.left_vel + r.right_vel) / 2), "reading": self.reading,
+                "server_lost": self.server_lost, "targets": n.stats.targets,
+                "arrivals": n.stats.arrivals, "obstacles": n.stats.obstacles,
+                "stalls": n.stats.stalls, "queries": self.radio.queries,
+                "misses": self.radio.misses, "syncs": self.link.stats.syncs,
+                "losses": self.link.stats.losses}
+
+
+def _clamp16(v: float) -> int:
+    return max(-0x8000, min(0x7FFF, round(v)))

@@ -1,0 +1,252 @@
+"""Annex C's navigation state machine (L9850-10248): go to a target with the fuzzy drive and
+turn away from obstacles by bubble rebound (thesis 6.3); or follow the pheromone trail.
+
+Pure: :meth:`Navigator.step` takes the time, the map pose, the robot's sonar/stall view and
+(trail mode) the cycle's pheromone reading, and queues :class:`Action` values and the radio
+reports (:class:`~wires.radio.StateReport` on every transition, as ``send_char0(state)``;
+:class:`~wires.radio.ReboundReport` for each rebound). The MCU core turns actions into ARCOS
+commands. States, as the thesis numbers them:
+
+====  ====================  ==============================================================
+0     idle                  wait for a target
+1     aim                   goal mode: HEAD to the target's bearing; trail mode: go to 3
+2     turn                  wait until the heading is within ``angular_limit``
+3     drive                 check the bubble and the distance (the thesis's state 4, run in
+                            the same step so a correction comes every Δt), then fuzzy → VEL2
+5     obstacle              stop, rebound angle, detour target ``DETOUR`` mm that way, HEAD
+6     rebound turn          wait for the turn; obstacle still ahead → 5, else 7
+7     detour drive          drive (fuzzy on the bearing) to the detour target; checks as in 3
+                            (the thesis's 8); there, or the goal's way clear → restore, 1
+====  ====================  ==============================================================
+
+The thesis's states 4 and 8 exist only as the check half of 3 and 7 here; they are never
+entered (a :class:`StateReport` never shows them).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from mcu.kin.config import KinConfig
+from mcu.kin.fuzzy import FuzzyController, FuzzyOutput
+from mcu.kin.link import FRONT
+from mcu.kin.rebound import check_obstacles, new_heading, rebound_angle
+from wires import radio
+
+IDLE, AIM, TURN, DRIVE, OBSTACLE, REBOUND_TURN, DETOUR_DRIVE = 0, 1, 2, 3, 5, 6, 7
+
+#: Bearings (deg, + = left) of the P3-DX front sonars 0..7 (ARIA p3dx-sh.p SonarUnit).
+FRONT_SONAR_DEG = (90, 50, 30, 10, -10, -30, -50, -90)
+CLEAR_CM = 150  # early return: the goal's way reads free beyond this (or beyond the goal)
+
+
+@dataclass(frozen=True)
+class Action:
+    """What the navigator wants the base to do.
+
+    ``head``: turn to ``value`` degrees (map frame); ``wheels``: VEL2 ``(left, right)``
+    units; ``halt``: RVEL 0 + MOVE 0 (the thesis's stop pair); ``back``: MOVE −``value`` mm.
+    """
+
+    kind: str
+    value: object = None
+
+
+@dataclass(frozen=True)
+class MapPose:
+    x: float
+    y: float
+    heading: int  # degrees 0..359, counter-clockwise from +x
+
+
+@dataclass
+class NavStats:
+    targets: int = 0
+    arrivals: int = 0
+    obstacles: int = 0   # obstacle episodes (a detour begun)
+    rebounds: int = 0    # rebound angles computed
+    stalls: int = 0
+    reaims: int = 0
+
+
+def wrap180(deg: float) -> float:
+    return (deg + 180.0) % 360.0 - 180.0
+
+
+def bearing(pose: MapPose, x: float, y: float) -> float:
+    return math.degrees(math.atan2(y - pose.y, x - pose.x)) % 360.0
+
+
+class Navigator:
+    def __init__(self, config: KinConfig) -> None:
+        self.config = config
+        self.fuzzy = FuzzyController(config.fuzzy)
+        self.limits = config.limits
+        self.state = IDLE
+        self.goal: tuple[float, float, int | None] | None = None
+        self.target: tuple[float, float] | None = None   # the goal or a detour point
+        self.detouring = False                           # the thesis's qobstacle
+        self.heading_goal = 0                            # HEAD set-point (map frame)
+        self.actions: list[Action] = []
+        self.reports: list[radio.Message] = []
+        self.stats = NavStats()
+        self.last_output: FuzzyOutput | None = None
+        self.last_rebound: int | None = None
+        self._turn_sent = 0.0
+        self._hold_until = 0.0
+        self._detour_from = (0.0, 0.0)
+
+    # --- commands from the radio ---
+    def define_target(self, x: float, y: float, heading: int | None = None) -> None:
+        self.goal = (x, y, heading)
+        self.target = (x, y)
+        self.detouring = False
+        self.stats.targets += 1
+        self._enter(AIM)
+
+    def stop(self) -> None:
+        self.actions.append(Action("halt"))
+        self.goal = self.target = None
+        self._enter(IDLE)
+
+    # --- the Δt step ---
+    def step(self, now: float, pose: MapPose, sonar: list[int], stall: bool,
+             reading: tuple[int, int] | None = None) -> None:
+        if self.state == IDLE or now < self._hold_until:
+            return
+        sonar = sonar[:FRONT]
+        if stall and self.state in (DRIVE, DETOUR_DRIVE):
+            # check_stall: back away, then treat it as an obstacle
+            self.stats.stalls += 1
+            self.actions += [Action("halt"), Action("back", self.config.stall_backoff)]
+            self._hold_until = now + self.config.stall_backoff / 200.0 + 0.5
+            self._enter(OBSTACLE)
+            return
+        handler = {AIM: self._aim, TURN: self._turn, DRIVE: self._drive,
+                   OBSTACLE: self._obstacle, REBOUND_TURN: self._turn,
+                   DETOUR_DRIVE: self._drive}[self.state]
+        handler(now, pose, sonar, reading)
+
+    def _enter(self, state: int) -> None:
+        if state != self.state or state in (AIM, OBSTACLE):
+            self.reports.append(radio.StateReport(self.config.rid, state))
+        self.state = state
+
+    def _head(self, now: float, heading: int) -> None:
+        self.heading_goal = heading
+        self._turn_sent = now
+        self.actions.append(Action("head", heading))
+
+    def _aim(self, now: float, pose: MapPose, sonar: list[int], reading) -> None:
+        self.fuzzy.reset()
+        if self.config.mode == "trail":
+            self._enter(DRIVE)
+            return
+        assert self.target is not None
+        self._head(now, round(bearing(pose, *self.target)) % 360)
+        self._enter(TURN)
+
+    def _turn(self, now: float, pose: MapPose, sonar: list[int], reading) -> None:
+        if abs(wrap180(pose.heading - self.heading_goal)) > self.config.angular_limit:
+            if now - self._turn_sent >= self.config.turn_timeout:
+                self._head(now, self.heading_goal)
+            return
+        if self.state == TURN:
+            self._enter(DRIVE)
+            return
+        if check_obstacles(sonar, self.limits).ahead:
+            self._enter(OBSTACLE)
+        else:
+            self.fuzzy.reset()
+            self._enter(DETOUR_DRIVE)
+
+    def _drive(self, now: float, pose: MapPose, sonar: list[int],
+               reading: tuple[int, int] | None) -> None:
+        assert self.target is not None
+        if check_obstacles(sonar, self.limits).in_bubble:
+            self.actions.append(Action("halt"))
+            self._enter(OBSTACLE)
+            return
+        detour = self.state == DETOUR_DRIVE
+        if math.dist((pose.x, pose.y), self.target) < self.config.near:
+            self.actions.append(Action("halt"))
+            if detour:
+                self._restore()
+            else:
+                self._arrive(now)
+            return
+        if detour and self.config.early_return and self._goal_clear(pose, sonar):
+            self._restore()
+            return
+        if self.config.mode == "trail" and not detour:
+            out = self.fuzzy.step(*(reading or (0, 0)))
+        else:
+            error = wrap180(bearing(pose, *self.target) - pose.heading)
+            out = self.fuzzy.step_error(round(self.config.goal_gain * error))
+        self.last_output = out
+        self.actions.append(Action("wheels", (out.vl, out.vr)))
+        p = self.config.fuzzy
+        full_turn = {out.v_left, out.v_right} == {p.high, p.low} and p.high != p.low
+        if full_turn and self.config.reaim_on_full_turn and (detour
+                                                             or self.config.mode == "goal"):
+            # states 3/7: a hard turn means the target is well off the nose: re-aim
+            self.stats.reaims += 1
+            self.actions.append(Action("halt"))
+            self._restore() if detour else self._enter(AIM)
+
+    def _goal_clear(self, pose: MapPose, sonar: list[int]) -> bool:
+        """Fig 6.9/6.10: the goal is visible again when the sonar looking its way reads
+        free beyond the goal (or beyond ``CLEAR_CM``), nothing is in the bubble, and the robot
+        has driven half the detour (so the obstacle it turned from is behind it)."""
+        assert self.goal is not None
+        off = wrap180(bearing(pose, self.goal[0], self.goal[1]) - pose.heading)
+        if abs(off) > 60 or check_obstacles(sonar, self.limits).in_bubble:
+            return False
+        if math.dist((pose.x, pose.y), self._detour_from) < self.config.detour / 2:
+            return False  # not past the obstacle yet: it may still be the one in the way
+        i = min(range(len(FRONT_SONAR_DEG)), key=lambda k: abs(FRONT_SONAR_DEG[k] - off))
+        need = min(math.dist((pose.x, pose.y), self.goal[:2]) / 10.0, CLEAR_CM)
+        return sonar[i] > need
+
+    def _obstacle(self, now: float, pose: MapPose, sonar: list[int], reading) -> None:
+        self.actions.append(Action("halt"))
+        rb = rebound_angle(sonar, self.limits, self.config.sptab, tuple(self.config.kick),
+                           self.config.straight)
+        self.stats.rebounds += 1
+        self.last_rebound = rb.angle
+        self.reports.append(radio.ReboundReport(self.config.rid, rb.sigma1, rb.sigma2,
+                                                rb.raw))
+        heading = new_heading(pose.heading, rb.angle)
+        if not self.detouring:
+            # the first rebound of an episode sets the detour point; later ones only
+            # turn (qobstacle, L9990-10020)
+            self.stats.obstacles += 1
+            self.detouring = True
+            self._detour_from = (pose.x, pose.y)
+            rad = math.radians(heading)
+            self.target = (pose.x + self.config.detour * math.cos(rad),
+                           pose.y + self.config.detour * math.sin(rad))
+        self._head(now, heading)
+        self._enter(REBOUND_TURN)
+
+    def _restore(self) -> None:
+        assert self.goal is not None
+        self.detouring = False
+        self.target = self.goal[:2]
+        self._enter(AIM)
+
+    def _arrive(self, now: float) -> None:
+        assert self.goal is not None
+        self.stats.arrivals += 1
+        if self.goal[2] is not None:
+            self._head(now, self.goal[2] % 360)
+        self.goal = self.target = None
+        self._enter(IDLE)
+
+    @property
+    def state_name(self) -> str:
+        return radio.ROBOT_STATES[self.state]
+
+
+__all__ = ["Action", "MapPose", "NavStats", "Navigator", "wrap180", "bearing"]

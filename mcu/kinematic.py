@@ -1,0 +1,222 @@
+"""The kinematic / navigation MCU as a program (thesis Annex C; docs/kinematic.md).
+
+    python -m mcu.kinematic --pioneer PORT|URL --radio PORT|URL [--rid 1]
+        [--config kin.yaml] [--mode trail|goal] [--start X,Y,TH] [--baud 9600]
+        [--radio-baud 9600] [-v]
+
+``--pioneer`` is the robot base's serial line (a bench pty, ``socket://127.0.0.1:8101`` for a
+TCP emulator, or ``/dev/ttyS0`` on a real robot); ``--radio`` the radio modem. The work is
+done by :class:`mcu.kin.core.KinematicCore`; this module is its I/O: it reads what each port
+has, runs one pass of the core every ``tick`` (10 ms), writes what the core sends, and
+reopens a port that fails (a USB adapter pulled out) once a second. A progress line every
+``report`` seconds says what the robot is doing and the loop's cycle time against the
+thesis's 200 ms budget; ``SIGTERM``/Ctrl-C stops the robot and ends with a summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import serial
+
+from bench.clock import MonotonicClock
+from bench.stop import StopFlag
+from mcu.kin.config import MODES, ConfigError, KinConfig, load_config
+from mcu.kin.core import KinematicCore
+
+log = logging.getLogger("kinematic")
+
+CYCLE_BUDGET = 0.200  # s: the thesis's budget for one main-loop cycle (L5072)
+REOPEN_EVERY = 1.0    # s between attempts to reopen a failed port
+
+
+class Line:
+    """One serial port that survives its device going away: reads and writes fail soft."""
+
+    def __init__(self, url: str, baud: int, clock: MonotonicClock) -> None:
+        self.url, self.baud, self.clock = url, baud, clock
+        self.port: serial.SerialBase | None = None
+        self.failures = 0
+        self._retry_at = 0.0
+        self.open()
+
+    def open(self) -> None:
+        self.port = serial.serial_for_url(self.url, self.baud, timeout=0, write_timeout=1.0)
+
+    def _failed(self, e: Exception) -> None:
+        log.warning("%s: %s; reopening every %g s", self.url, e, REOPEN_EVERY)
+        self.failures += 1
+        if self.port is not None:
+            try:
+                self.port.close()
+            except (OSError, serial.SerialException):
+                pass
+        self.port = None
+        self._retry_at = self.clock.now() + REOPEN_EVERY
+
+    def read(self) -> bytes:
+        if self.port is None:
+            if self.clock.now() < self._retry_at:
+                return b""
+            try:
+                self.open()
+                log.info("%s: open again", self.url)
+            except (OSError, serial.SerialException) as e:
+                self._retry_at = self.clock.now() + REOPEN_EVERY
+                log.debug("%s: %s", self.url, e)
+                return b""
+        try:
+            assert self.port is not None
+            waiting = self.port.in_waiting
+            return self.port.read(waiting) if waiting else b""
+        except (OSError, serial.SerialException) as e:
+            self._failed(e)
+            return b""
+
+    def write(self, data: bytes) -> None:
+        if self.port is None:
+            return
+        try:
+            self.port.write(data)
+        except (OSError, serial.SerialException) as e:
+            self._failed(e)
+
+    def close(self) -> None:
+        if self.port is not None:
+            self.port.close()
+
+
+@dataclass
+class LoopStats:
+    passes: int = 0
+    busy_max: float = 0.0       # s: the longest pass (read, core, write)
+    period_max: float = 0.0     # s: the longest gap between two passes
+    over_budget: int = 0        # passes whose gap exceeded CYCLE_BUDGET
+
+
+def progress(core: KinematicCore, stats: LoopStats, t: float) -> str:
+    s = core.status()
+    reading = "PL/PR %d/%d" % s["reading"] if s["reading"] else "no reading"  # type: ignore
+    return (f"t={t:7.1f}s {s['state']:<13} link {s['link']:<7} pose ({s['x']}, {s['y']}, "
+            f"{s['heading']}°) v={s['v']} mm/s {reading}"
+            f"{' SERVER LOST' if s['server_lost'] else ''}; obstacles {s['obstacles']}, "
+            f"arrivals {s['arrivals']}; loop max {stats.period_max * 1e3:.1f} ms, busy max "
+            f"{stats.busy_max * 1e3:.2f} ms (budget {CYCLE_BUDGET * 1e3:.0f} ms)")
+
+
+def summary(core: KinematicCore, stats: LoopStats) -> str:
+    r, n, lk = core.radio, core.nav.stats, core.link.stats
+    return (f"{stats.passes} passes, loop max {stats.period_max * 1e3:.1f} ms "
+            f"({stats.over_budget} over {CYCLE_BUDGET * 1e3:.0f} ms); link: {lk.syncs} syncs, "
+            f"{lk.losses} losses, {lk.closes} closes, {lk.bad_packets} bad packets; radio: "
+            f"{r.queries} queries, {r.replies} replies, {r.misses} misses, {r.losses} "
+            f"server losses, {r.commands} commands; targets {n.targets}, arrivals "
+            f"{n.arrivals}, obstacles {n.obstacles}, rebounds {n.rebounds}, stalls {n.stalls}")
+
+
+def run(core: KinematicCore, lines: tuple[Line, Line], clock: MonotonicClock,
+        stop: StopFlag, tick: float, report: float) -> LoopStats:
+    pioneer, radio_line = lines
+    stats = LoopStats()
+    t0 = last = clock.now()
+    next_report = t0 + report
+    feeds: tuple[tuple[Line, Callable[[bytes, float], None]], ...] = (
+        (pioneer, core.pioneer_bytes), (radio_line, core.radio_bytes))
+    while not stop.requested:
+        start = clock.now()
+        gap = start - last
+        last = start
+        stats.period_max = max(stats.period_max, gap)
+        stats.over_budget += gap > CYCLE_BUDGET
+        for line, feed in feeds:
+            data = line.read()
+            if data:
+                feed(data, clock.now())
+        core.poll(clock.now())
+        stats.passes += 1
+        now = clock.now()
+        stats.busy_max = max(stats.busy_max, now - start)
+        if now >= next_report:
+            log.info("%s", progress(core, stats, now - t0))
+            next_report = now + report
+            stats.period_max = stats.busy_max = 0.0
+        clock.sleep(tick - (clock.now() - start))
+    core.nav.stop()          # leave the robot standing
+    core.poll(clock.now())
+    return stats
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m mcu.kinematic",
+                                description="Drive a Pioneer by pheromone trail or to goals.")
+    p.add_argument("--pioneer", required=True, help="robot base serial line: path or URL")
+    p.add_argument("--radio", required=True, help="radio modem: path or URL")
+    p.add_argument("--rid", type=int, help="robot id on the radio (default 1)")
+    p.add_argument("--config", help="settings file (docs/kinematic.md, Configuration)")
+    p.add_argument("--mode", choices=MODES, help="trail (default) or goal")
+    p.add_argument("--start", help="map pose of the odometry origin: X,Y,TH (mm, mm, deg)")
+    p.add_argument("--baud", type=int, default=9600, help="Pioneer line baud (default 9600)")
+    p.add_argument("--radio-baud", type=int, default=9600)
+    p.add_argument("-v", "--verbose", action="store_true")
+    return p.parse_args(argv)
+
+
+def configure(args: argparse.Namespace) -> KinConfig:
+    """The configuration: defaults, then the file, then the command-line options."""
+    config = load_config(args.config) if args.config else KinConfig()
+    changes: dict[str, object] = {}
+    if args.rid is not None:
+        if not 0 <= args.rid <= 255:
+            raise ValueError("--rid: expected 0..255")
+        changes["rid"] = args.rid
+    if args.mode is not None:
+        changes["mode"] = args.mode
+    if args.start is not None:
+        try:
+            x, y, th = (float(v) for v in args.start.split(","))
+        except ValueError:
+            raise ValueError(f"--start: expected X,Y,TH, got {args.start!r}") from None
+        changes["start"] = (x, y, th)
+    return replace(config, **changes)  # type: ignore[arg-type]
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="kinematic: %(message)s", stream=sys.stderr)
+    clock = MonotonicClock()
+    try:
+        config = configure(args)
+    except ConfigError as e:
+        for problem in e.problems:
+            log.error("%s", problem)
+        return 1
+    except ValueError as e:
+        log.error("%s", e)
+        return 1
+    try:
+        pioneer = Line(args.pioneer, args.baud, clock)
+        radio_line = Line(args.radio, args.radio_baud, clock)
+    except (OSError, serial.SerialException) as e:
+        log.error("%s", e)
+        return 1
+    core = KinematicCore(config, pioneer.write, radio_line.write)
+    stop = StopFlag().install()
+    log.info("running: pioneer %s, radio %s, rid %d, mode %s, start %s, dt %g s",
+             args.pioneer, args.radio, config.rid, config.mode,
+             ",".join(f"{v:g}" for v in config.start), config.dt)
+    try:
+        stats = run(core, (pioneer, radio_line), clock, stop, config.tick, config.report)
+    finally:
+        pioneer.close()
+        radio_line.close()
+    log.info("%s", summary(core, stats))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
