@@ -135,6 +135,23 @@ def test_track_metrics_end_margin_and_band():
     assert m.max_xte_mm == pytest.approx(200.0)
 
 
+def test_track_metrics_overshoot_after_entry_counts():
+    xy = np.array([[0.0, -300.0], [100.0, -100.0], [200.0, 200.0], [300.0, 50.0],
+                   [400.0, 0.0], [500.0, 0.0]])
+    m = track_metrics(np.arange(6.0), xy, PATH)
+    # xte -300, -100, 200, 50, 0, 0: enters the band at index 1, stays from index 3 on
+    # settle distance: sqrt(100² + 200²) + sqrt(100² + 300²) + sqrt(100² + 150²)
+    #   = 223.607 + 316.228 + 180.278 = 720.112
+    # evaluated: indices 1..5 (s 100..500, all > 0 and L - s >= 500 > 200):
+    #   squares 10000 + 40000 + 2500 + 0 + 0 = 52500 over 5 -> rms sqrt(10500) = 102.470;
+    #   max 200 (the overshoot, outside the band)
+    assert m.settle_distance_mm == pytest.approx(math.sqrt(5e4) + math.sqrt(1e5)
+                                                 + math.sqrt(32500))
+    assert m.samples == 5
+    assert m.rms_xte_mm == pytest.approx(math.sqrt(10500))
+    assert m.max_xte_mm == pytest.approx(200.0)
+
+
 def test_track_metrics_never_settles():
     xy = np.array([[0.0, -300.0], [500.0, -300.0], [900.0, -300.0]])
     m = track_metrics(np.array([0.0, 1.0, 2.0]), xy, PATH)

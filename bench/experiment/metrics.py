@@ -117,11 +117,13 @@ def track_metrics(t: np.ndarray, xy: np.ndarray, path: np.ndarray,
                   ) -> TrackMetrics:
     """Trail-following metrics of one run.
 
-    The run settles at ``i = settling_index(xte, band)``. The evaluated samples are those
-    with index ``>= i`` whose nearest path point lies strictly after the path's start
-    (``s > 0``) and more than ``end_margin`` before its end (``L - s > end_margin``, L the
-    path length; with ``end_margin = 0`` that is "not clamped to the end"). RMS and max
-    ``|xte|`` are over those; ``None`` when there are none (or the run never settled).
+    The run settles at ``settling_index(xte, band)`` (it stays within the band from there
+    on). The evaluated samples start where the run first *enters* the band, so an overshoot
+    after reaching the trail counts in RMS and max: those with index ``>=`` that entry whose
+    nearest path point lies strictly after the path's start (``s > 0``) and more than
+    ``end_margin`` before its end (``L - s > end_margin``, L the path length; with
+    ``end_margin = 0`` that is "not clamped to the end"). RMS and max ``|xte|`` are over
+    those; ``None`` when there are none (or the run never came within the band).
     """
     tt = np.asarray(t, dtype=float)
     p = _points(xy)
@@ -134,13 +136,13 @@ def track_metrics(t: np.ndarray, xy: np.ndarray, path: np.ndarray,
     length = float(np.hypot(*np.diff(poly, axis=0).T).sum())
     dist = travelled(p)
     settle = settling_index(xte, band)
+    inside = np.flatnonzero(np.abs(xte) <= band)
     rms = peak = None
     count = 0
-    settle_mm = None
-    if settle is not None:
-        settle_mm = float(dist[settle])
+    settle_mm = None if settle is None else float(dist[settle])
+    if inside.size:
         idx = np.arange(len(p))
-        used = (idx >= settle) & (s > 0) & (length - s > end_margin)
+        used = (idx >= inside[0]) & (s > 0) & (length - s > end_margin)
         count = int(used.sum())
         if count:
             e = xte[used]

@@ -165,6 +165,11 @@ def _fuzzy(raw: Any, err: Callable[[str, str], None]) -> Any:
         err(f"fuzzy.{key}", f"unknown setting (expected one of: {', '.join(_FUZZY_KEYS)})")
     if unknown:
         return ...
+    bad = [k for k, v in raw.items() if isinstance(v, bool) or not isinstance(v, int)]
+    for key in bad:
+        err(f"fuzzy.{key}", f"expected an integer, got {raw[key]!r}")
+    if bad:
+        return ...
     try:
         return FuzzyParams(**raw)
     except (TypeError, ValueError) as e:

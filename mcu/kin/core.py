@@ -43,6 +43,9 @@ class RadioStats:
     rtt_max: float = 0.0    # s, the slowest reply within budget
 
 
+REPORTED_SONARS = 16  # one P3-DX ring; a 32-sonar report would not fit in a frame
+
+
 def _signed_units(byte: int) -> int:
     return byte - 0x100 if byte & 0x80 else byte
 
@@ -111,8 +114,10 @@ class KinematicCore:
             self._send_radio(radio.frame(radio.RestartAck(rid)))
             self.nav.stop()
             self.link.start(now)
+            self._pending = self._fresh = None  # a query in flight belongs to the old run
+            self._misses = 0
         elif isinstance(message, radio.ReportSonar):
-            ranges = tuple(min(v, 0xFFFF) for v in self.link.robot.sonar)
+            ranges = tuple(min(v, 0xFFFF) for v in self.link.robot.sonar[:REPORTED_SONARS])
             self._send_radio(radio.frame(radio.SonarReport(rid, ranges)))
         elif isinstance(message, radio.Echo):
             self._send_radio(radio.frame(radio.EchoReply(rid, message.data)))

@@ -41,11 +41,11 @@ VEL2_MAX_MM_S = 127 * VEL2_DIVISOR  # 2540
 class FuzzyParams:
     """The controller's constants; the thesis leaves L, M, H, ME and MED open."""
 
-    low: int = 200  # L, mm/s
-    mid: int = 300  # M, mm/s
-    high: int = 400  # H, mm/s
-    me: int = 60  # slope of e's memberships (pheromone byte units)
-    med: int = 30  # slope of ė's memberships
+    low: int = 150  # L, mm/s
+    mid: int = 300  # M, mm/s: the thesis's v = 300 mm/s (7.4)
+    high: int = 450  # H, mm/s
+    me: int = 40  # slope of e's memberships (pheromone byte units)
+    med: int = 90  # slope of ė's memberships
     qnil_speed: int = 60  # VLEFT = VRIGHT without pheromone, mm/s
     qnil_units: int = 4  # VL = VR without pheromone, VEL2 units (as printed)
     sets: int = 3  # 3 (Annex B2) or 5 (NB NS Z PS PB, Fig 5.11)

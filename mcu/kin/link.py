@@ -35,6 +35,7 @@ FRONT = 8            # sonars 0..7: the front ring the MCU uses (L5291)
 STARTUP: tuple[tuple[Cmd, int | None], ...] = (
     (Cmd.SYNC0, None), (Cmd.SYNC1, None), (Cmd.SYNC2, None), (Cmd.OPEN, None),
     (Cmd.ENABLE, 1))
+OPEN_STEP = 3  # index of OPEN in STARTUP: SIPs before it mean an old connection
 
 
 def s16(value: int) -> int:
@@ -160,26 +161,23 @@ class ArcosLink:
         return sips
 
     def _on_sip(self, sip: Sip, now: float) -> None:
-        if self.step >= 0 and STARTUP[self.step][0] not in (Cmd.OPEN, Cmd.ENABLE):
+        if 0 <= self.step < OPEN_STEP:
             # still open from an earlier connection: close it and start over
-            self._send(encode_command(Cmd.CLOSE, 1))
+            self._write(Cmd.CLOSE, 1)
             self.stats.closes += 1
             self.start(now)
             return
         self.robot.update(sip)
         self._last_sip = now
-        if self.step >= 0 and STARTUP[self.step][0] == Cmd.OPEN:
+        if self.step >= OPEN_STEP:  # OPEN's answer; ENABLE has none, a SIP will do
             self._answered = True
 
     def _on_other(self, item: object, now: float) -> None:
-        if self.step < 0:
-            return
-        number = STARTUP[self.step][0]
-        if isinstance(item, SyncReply):
+        # step numbers and command numbers coincide for SYNC0..2 (but OPEN is 1 as well)
+        if isinstance(item, SyncReply) and self.step == 2:
             self.name = item.name
-            self._answered = number == Cmd.SYNC2
-        elif isinstance(item, Packet) and item.id == number and number in (Cmd.SYNC0,
-                                                                             Cmd.SYNC1):
+            self._answered = True
+        elif isinstance(item, Packet) and self.step in (0, 1) and item.id == self.step:
             self._answered = True
 
     # --- timers ---

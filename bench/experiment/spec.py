@@ -1,0 +1,219 @@
+"""Scenario files (``scenarios/*.yaml``): one thesis experiment each, run on the virtual rig.
+
+A scenario names its world, the kinematic MCU's settings, what the pheromone server serves
+(trail mode), the goals the ground station sends one after another, and the expectations
+the test suite checks. Reference: ``docs/experiments.md``. Errors read
+``file:line: path: message``, every problem at once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from bench.errors import Problem, ProblemsError
+from bench.files import UnreadableFile, read_text
+from emulators.world import World, WorldError, read_yaml
+from ground import map_editor, trails
+from ground.pheromap import CELL_MM
+from mcu.kin.config import ConfigError, KinConfig, from_mapping
+
+KEYS = ("title", "figure", "map", "trail", "server", "world", "kinematic", "goals",
+        "timeout", "band", "short", "expect", "notes")
+SERVER_KEYS = ("sigma", "aperture", "scale", "cell")
+TRAIL_PIECES = {"polyline": map_editor.points_arg, "arc": map_editor.arc_arg,
+                "s_curve": map_editor.s_curve_arg}
+METRIC_BOUNDS = ("min", "max")
+
+
+class SpecError(ProblemsError):
+    """A scenario file is unreadable or invalid."""
+
+
+@dataclass
+class Scenario:
+    name: str
+    source: str
+    title: str
+    figure: str
+    world: World
+    kinematic: KinConfig
+    goals: list[tuple[float, float, int]]
+    timeout: float
+    map: str | None = None
+    trail: np.ndarray | None = None
+    server: dict[str, float] = field(default_factory=dict)
+    band: float = 150.0
+    short: bool = False
+    expect: dict[str, Any] = field(default_factory=dict)
+    notes: str = ""
+    world_data: Mapping[str, Any] = field(default_factory=dict)
+
+
+def trail_path(pieces: list[Mapping[str, str]], cell: float = CELL_MM) -> np.ndarray:
+    """The trail's centre line from map-editor pieces (``polyline``/``arc``/``s_curve``,
+    same text as the ``draw`` options), joined in order."""
+    parts = []
+    for piece in pieces:
+        (kind, text), = piece.items()
+        value = TRAIL_PIECES[kind](text)
+        if kind == "polyline":
+            parts.append(trails.polyline(value))
+        elif kind == "arc":
+            parts.append(trails.arc(*value, cell=cell))
+        else:
+            parts.append(trails.s_curve(*value, cell=cell))
+    path = np.concatenate(parts)
+    keep = np.ones(len(path), bool)
+    keep[1:] = np.any(np.diff(path, axis=0) != 0, axis=1)  # joints repeat a point
+    return path[keep]
+
+
+class _Check:
+    def __init__(self, source: str, lines: Mapping[str, int]) -> None:
+        self.source, self.lines = source, lines
+        self.problems: list[Problem] = []
+
+    def err(self, path: str, message: str) -> None:
+        self.problems.append(Problem(self.source, self.lines.get(path), path, message))
+
+    def number(self, data: Mapping, key: str, default: float, low: float = 0.0) -> float:
+        v = data.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > low:
+            self.err(key, f"expected a number > {low:g}, got {v!r}")
+            return default
+        return float(v)
+
+
+def parse_scenario(text: str, source: str) -> Scenario:
+    data, lines, problems = read_yaml(text, source)
+    ck = _Check(source, lines)
+    ck.problems.extend(problems)
+    if not isinstance(data, dict):
+        ck.err("(document)", "expected a mapping")
+        raise SpecError(ck.problems)
+    for key in data:
+        if key not in KEYS:
+            ck.err(str(key), f"unknown key (expected one of: {', '.join(KEYS)})")
+    base = os.path.dirname(os.path.abspath(source))
+    world = _world(data.get("world"), source, lines, ck)
+    kin = _kinematic(data.get("kinematic"), source, lines, ck, world)
+    goals = _goals(data.get("goals"), ck)
+    map_path = data.get("map")
+    if map_path is not None and not isinstance(map_path, str):
+        ck.err("map", f"expected a file name, got {map_path!r}")
+        map_path = None
+    if map_path is not None:
+        map_path = os.path.normpath(os.path.join(base, map_path))
+    if kin is not None and kin.mode == "trail" and map_path is None:
+        ck.err("map", "trail mode needs a pheromone map")
+    trail = _trail(data.get("trail"), ck)
+    server = data.get("server") or {}
+    if not isinstance(server, dict) or set(server) - set(SERVER_KEYS):
+        ck.err("server", f"expected a mapping with keys from {', '.join(SERVER_KEYS)}")
+        server = {}
+    expect = data.get("expect") or {}
+    if not isinstance(expect, dict):
+        ck.err("expect", "expected a mapping of metric: {min|max: number} or value")
+        expect = {}
+    timeout = ck.number(data, "timeout", 120.0)
+    band = ck.number(data, "band", 150.0)
+    if ck.problems or world is None or kin is None:
+        raise SpecError(sorted(ck.problems, key=lambda p: p.line or 0))
+    name = os.path.splitext(os.path.basename(source))[0]
+    return Scenario(name, source, str(data.get("title", name)), str(data.get("figure", "")),
+                    world, kin, goals, timeout, map_path, trail, dict(server), band,
+                    bool(data.get("short", False)), dict(expect), str(data.get("notes", "")),
+                    data.get("world") or {})
+
+
+def _world(raw: Any, source: str, lines: Mapping[str, int], ck: _Check) -> World | None:
+    try:
+        return World.from_config(raw, source, lines, prefix="world")
+    except WorldError as e:
+        ck.problems.extend(e.problems)
+        return None
+
+
+def _kinematic(raw: Any, source: str, lines: Mapping[str, int], ck: _Check,
+               world: World | None) -> KinConfig | None:
+    raw = dict(raw or {}) if isinstance(raw, dict) else raw
+    if isinstance(raw, dict) and "start" not in raw and world is not None and world.robots:
+        # the odometry origin is where the robot starts in the world
+        pose = next(iter(world.robots.values())).pose
+        raw["start"] = [pose.x, pose.y, float(np.degrees(pose.th))]
+    sub = {k[len("kinematic."):]: v for k, v in lines.items() if k.startswith("kinematic.")}
+    try:
+        return from_mapping(raw, source, sub)
+    except ConfigError as e:
+        ck.problems.extend(Problem(p.source, p.line, f"kinematic.{p.path}", p.message)
+                           for p in e.problems)
+        return None
+
+
+def _goals(raw: Any, ck: _Check) -> list[tuple[float, float, int]]:
+    goals = []
+    if not isinstance(raw, list) or not raw:
+        ck.err("goals", "expected a list of [x, y] or [x, y, heading] goals")
+        return goals
+    for i, g in enumerate(raw):
+        ok = isinstance(g, list) and len(g) in (2, 3) and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in g)
+        if not ok:
+            ck.err(f"goals[{i}]", f"expected [x, y] or [x, y, heading], got {g!r}")
+            continue
+        goals.append((float(g[0]), float(g[1]), int(g[2]) if len(g) == 3 else 0))
+    return goals
+
+
+def _trail(raw: Any, ck: _Check) -> np.ndarray | None:
+    if raw is None:
+        return None
+    pieces = raw if isinstance(raw, list) else []
+    for i, piece in enumerate(pieces):
+        if not (isinstance(piece, dict) and len(piece) == 1 and set(piece) <= set(TRAIL_PIECES)
+                and isinstance(next(iter(piece.values())), str)):
+            ck.err(f"trail[{i}]", "expected one of {polyline|arc|s_curve: \"...\"} (the map "
+                                  "editor's draw options)")
+            return None
+        try:
+            kind, text = next(iter(piece.items()))
+            TRAIL_PIECES[kind](text)
+        except argparse.ArgumentTypeError as e:
+            ck.err(f"trail[{i}]", str(e))
+            return None
+    if not pieces:
+        ck.err("trail", "expected a list of trail pieces")
+        return None
+    return trail_path(pieces)
+
+
+def load_scenario(path: str | os.PathLike) -> Scenario:
+    source = os.fsdecode(path)
+    try:
+        text = read_text(path)
+    except UnreadableFile as e:
+        raise SpecError([Problem(source, e.line, "(document)", e.message)]) from None
+    return parse_scenario(text, source)
+
+
+def check_expectations(expect: Mapping[str, Any], metrics: Mapping[str, Any]) -> list[str]:
+    """Failed expectations, one line each (empty: all met). ``metric: value`` must equal;
+    ``metric: {min: a, max: b}`` bounds a number."""
+    failed = []
+    for key, want in expect.items():
+        got = metrics.get(key)
+        if isinstance(want, dict):
+            if not isinstance(got, (int, float)) or isinstance(got, bool):
+                failed.append(f"{key}: expected a number within {want}, got {got!r}")
+                continue
+            if "min" in want and got < want["min"] or "max" in want and got > want["max"]:
+                failed.append(f"{key} = {got} outside {want}")
+        elif got != want:
+            failed.append(f"{key} = {got!r}, expected {want!r}")
+    return failed

@@ -1,0 +1,21 @@
+# Thesis Fig 7.12: a 3 m corridor with boxes along both walls and one in the middle, and two
+# people: one walking the other way along the wall, one crossing (0.3 m/s: "practically no missed
+# obstacles", L5254-5305).
+title: Corridor with obstacles and people
+figure: "7.12"
+world:
+  room: {width: 16000, height: 3000}
+  obstacles:
+    - [[-4000, 500], [-3400, 500], [-3400, 1500], [-4000, 1500]]
+    - [[-1000, -1500], [-400, -1500], [-400, -400], [-1000, -400]]
+    - [[1500, -300], [2100, -300], [2100, 300], [1500, 300]]
+  people:
+    - {name: walker, waypoints: [[7500, 900], [-7500, 900]], speed: 400}
+    - {name: crosser, waypoints: [[5000, 1400], [5000, -1400]], speed: 300, loop: true}
+  robots: {robot: {body: p3dx, pose: [-7000, 0, 0]}}
+kinematic: {mode: goal, sync_step: 0.2}
+goals: [[7000, 0, 0]]
+timeout: 180
+expect:
+  reached: true
+  contacts: 0

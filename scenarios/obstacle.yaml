@@ -1,0 +1,19 @@
+# Thesis Fig 7.11: go to a goal with one obstacle on the straight line to it (bubble
+# rebound, 6.3).
+title: Single obstacle
+figure: "7.11"
+world:
+  room: {width: 10000, height: 10000}
+  obstacles:
+    - [[-500, -400], [300, -400], [300, 400], [-500, 400]]
+  robots: {robot: {body: p3dx, pose: [-3000, 0, 0]}}
+kinematic: {mode: goal, sync_step: 0.2}
+goals: [[3000, 0, 0]]
+timeout: 60
+short: true
+expect:
+  reached: true
+  contacts: 0
+  stalls: 0
+  obstacles: {min: 1}
+  clearance_mm: {min: 0}

@@ -1,0 +1,428 @@
+"""KinematicCore: Pioneer bytes and radio bytes in, literal bytes out.
+
+ARCOS commands: FA FB COUNT ID [3B|1B lo hi] CK_HI CK_LO, the checksum the sum of the
+big-endian words of ID..argument. Radio frames: 10 02 10 10 payload 10 03, every 0x10 of
+the payload doubled; payload = opcode, rid, little-endian fields (docs/radio.md).
+
+Timing: dt 0.25 s and a reply budget of 0.125 s, so every time below is exact in binary.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from mcu.kin.config import KinConfig
+from mcu.kin.core import KinematicCore
+from mcu.kin.fuzzy import FuzzyParams
+from mcu.kin.navigator import AIM, DRIVE, IDLE, TURN, MapPose
+from wires.arcos_server import Sip, SyncReply
+
+pytestmark = pytest.mark.timeout(30)
+
+# --- ARCOS, robot-bound (docs/arcos.md and hand sums) ---
+SYNC0 = bytes.fromhex("FA FB 03 00 00 00")                 # also PULSE
+SYNC1 = bytes.fromhex("FA FB 03 01 00 01")                 # also OPEN
+SYNC2 = bytes.fromhex("FA FB 03 02 00 02")
+ENABLE1 = bytes.fromhex("FA FB 06 04 3B 01 00 05 3B")      # 0x043B + 0x0100 = 0x053B
+RVEL0 = bytes.fromhex("FA FB 06 15 3B 00 00 15 3B")        # 0x153B + 0x0000
+MOVE0 = bytes.fromhex("FA FB 06 08 3B 00 00 08 3B")        # 0x083B + 0x0000
+VEL2_00 = bytes.fromhex("FA FB 06 20 3B 00 00 20 3B")      # 0x203B + 0x0000
+# VEL2 left 12 right 15 units: arg 0x0C0F -> 3B 0F 0C; 0x203B + 0x0F0C = 0x2F47
+VEL2_12_15 = bytes.fromhex("FA FB 06 20 3B 0F 0C 2F 47")
+# HEAD 90: 0C 3B 5A 00 -> 0x0C3B + 0x5A00 = 0x663B
+HEAD90 = bytes.fromhex("FA FB 06 0C 3B 5A 00 66 3B")
+# MOVE -200: 08 1B C8 00 -> 0x081B + 0xC800 = 0xD01B
+BACK200 = bytes.fromhex("FA FB 06 08 1B C8 00 D0 1B")
+
+# --- radio ---
+# DefineTarget rid 1, x 5000 = 0x1388, y 3500 = 0x0DAC, heading 45 = 0x2D
+TARGET_5000_3500_45 = bytes.fromhex("10 02 10 10 FE 01 88 13 AC 0D 2D 00 10 03")
+# the same for rid 2
+TARGET_RID2 = bytes.fromhex("10 02 10 10 FE 02 88 13 AC 0D 2D 00 10 03")
+# DefineTarget rid 1, x 0, y 500 = 0x01F4, heading 0
+TARGET_0_500_0 = bytes.fromhex("10 02 10 10 FE 01 00 00 F4 01 00 00 10 03")
+# PheromoneReply rid 1, PL 37, PR 12 (docs/radio.md)
+REPLY_37_12 = bytes.fromhex("10 02 10 10 83 01 25 0C 00 00 10 03")
+# StateReport rid 1: 84 01 state
+STATE = {s: bytes.fromhex(f"10 02 10 10 84 01 {s:02X} 10 03") for s in range(8)}
+# PheromoneQuery rid 1 at map (1000, 600) heading 90:
+#   03 01 | E8 03 (1000) | 58 02 (600) | 5A 00 (90)
+QUERY_1000_600_90 = bytes.fromhex("10 02 10 10 03 01 E8 03 58 02 5A 00 10 03")
+ECHO_AB = bytes.fromhex("10 02 10 10 FF 01 61 62 10 03")
+ECHO_REPLY_AB = bytes.fromhex("10 02 10 10 7F 01 61 62 10 03")
+REPORT_SONAR = bytes.fromhex("10 02 10 10 01 01 10 03")
+STOP = bytes.fromhex("10 02 10 10 02 01 10 03")
+RESTART = bytes.fromhex("10 02 10 10 00 01 10 03")
+RESTART_ACK = bytes.fromhex("10 02 10 10 80 01 10 03")
+
+START = (1000.0, 500.0, 90.0)
+# fuzzy constants pinned: L/M/H 200/300/400 mm/s, ME 60, MED 30, qnil 4 units
+FUZZY = FuzzyParams(low=200, mid=300, high=400, me=60, med=30, qnil_speed=60, qnil_units=4,
+                    sets=3)
+
+
+class Rig:
+    def __init__(self, **kw) -> None:
+        kw.setdefault("dt", 0.25)
+        kw.setdefault("reply_budget", 0.125)
+        kw.setdefault("fuzzy", FUZZY)
+        self.pio: list[bytes] = []
+        self.rad: list[bytes] = []
+        self.core = KinematicCore(KinConfig(**kw), self.pio.append, self.rad.append)
+        self.sip = Sip()
+
+    def tick(self, t: float) -> None:
+        """A SIP (the robot sends them continuously once open), then the main loop."""
+        if self.core.link.up or self.core.link.step >= 3:
+            self.core.pioneer_bytes(self.sip.encode(), t)
+        self.core.poll(t)
+
+    def up(self) -> float:
+        c = self.core
+        c.poll(0.0)
+        c.pioneer_bytes(SYNC0, 0.25)        # the robot echoes SYNC0 ...
+        c.poll(0.25)
+        c.pioneer_bytes(SYNC1, 0.5)         # ... and SYNC1
+        c.poll(0.5)
+        c.pioneer_bytes(SyncReply("MobileSim").encode(), 0.75)
+        c.poll(0.75)
+        for t in (1.0, 1.25, 1.5, 1.75, 2.0):
+            self.tick(t)
+        assert self.pio[:5] == [SYNC0, SYNC1, SYNC2, SYNC1, ENABLE1]
+        assert c.link.up
+        self.pio.clear()
+        self.rad.clear()
+        return 2.0
+
+    def commands(self) -> list[bytes]:
+        """What went to the robot, heartbeat PULSEs left out; clears the list."""
+        out = [p for p in self.pio if p != SYNC0]
+        self.pio.clear()
+        return out
+
+    def radio_out(self) -> list[bytes]:
+        out = list(self.rad)
+        self.rad.clear()
+        return out
+
+
+def test_link_comes_up_from_robot_packets() -> None:
+    rig = Rig()
+    rig.up()
+    assert rig.core.status()["link"] == "up"
+
+
+def test_no_cycle_work_while_link_down() -> None:
+    rig = Rig()
+    rig.core.radio_bytes(TARGET_5000_3500_45, 0.0)
+    rig.core.poll(0.0)
+    rig.core.poll(0.25)
+    assert rig.core.radio.queries == 0
+    assert rig.core.cycles == 2
+
+
+def test_define_target_frame_sets_state_1() -> None:
+    rig = Rig()
+    t = rig.up()
+    rig.core.radio_bytes(TARGET_5000_3500_45, t + 0.1)
+    assert rig.core.nav.state == AIM
+    assert rig.core.nav.goal == (5000, 3500, 45)
+    assert rig.radio_out() == [STATE[1]]
+    assert rig.core.radio.commands == 1
+
+
+def test_define_target_split_and_with_noise() -> None:
+    rig = Rig()
+    t = rig.up()
+    frame = TARGET_5000_3500_45
+    rig.core.radio_bytes(b"\x55\xaa" + frame[:6], t)
+    assert rig.core.nav.state == IDLE
+    rig.core.radio_bytes(frame[6:], t)
+    assert rig.core.nav.state == AIM
+
+
+def test_frames_for_another_rid_are_ignored() -> None:
+    rig = Rig()
+    t = rig.up()
+    rig.core.radio_bytes(TARGET_RID2, t)
+    rig.core.radio_bytes(bytes.fromhex("10 02 10 10 FF 02 61 62 10 03"), t)   # echo rid 2
+    rig.core.radio_bytes(bytes.fromhex("10 02 10 10 02 02 10 03"), t)         # stop rid 2
+    assert rig.core.nav.state == IDLE
+    assert rig.radio_out() == []
+    assert rig.commands() == []
+    assert rig.core.radio.commands == 0
+
+
+def test_robot_traffic_is_ignored() -> None:
+    rig = Rig()
+    t = rig.up()
+    rig.core.radio_bytes(QUERY_1000_600_90, t)   # another robot's query, rid 1 or not
+    rig.core.radio_bytes(STATE[3], t)
+    assert rig.radio_out() == []
+    assert rig.core.radio.commands == 0
+
+
+def test_malformed_payload_is_counted() -> None:
+    rig = Rig()
+    t = rig.up()
+    rig.core.radio_bytes(bytes.fromhex("10 02 10 10 FE 01 88 10 03"), t)   # target too short
+    assert rig.core.radio.malformed == 1
+    assert rig.core.nav.state == IDLE
+
+
+def test_map_pose_applies_the_start_offset() -> None:
+    rig = Rig(start=START)
+    rig.sip = Sip(x=100, y=0, th=0)
+    rig.up()
+    p = rig.core.pose
+    # rotate (100, 0) by 90 deg -> (0, 100); plus (1000, 500) -> (1000, 600)
+    assert p.x == pytest.approx(1000)
+    assert p.y == pytest.approx(600)
+    assert p.heading == 90
+
+
+def test_map_pose_rotation_of_y_and_heading_wrap() -> None:
+    rig = Rig(start=START)
+    rig.sip = Sip(x=0, y=200, th=3072)   # th 3072 -> 270 deg
+    rig.up()
+    p = rig.core.pose
+    # rotate (0, 200) by 90 deg -> (-200, 0): (800, 500); heading (90 + 270) % 360 = 0
+    assert (p.x, p.y, p.heading) == (pytest.approx(800), pytest.approx(500), 0)
+
+
+def trail_rig() -> tuple[Rig, float]:
+    rig = Rig(start=START)
+    rig.sip = Sip(x=100, y=0, th=0)
+    t = rig.up()
+    rig.core.radio_bytes(TARGET_5000_3500_45, t + 0.125)
+    rig.radio_out()
+    return rig, t
+
+
+def test_trail_query_reply_and_vel2() -> None:
+    rig, t = trail_rig()
+    rig.tick(t + 0.25)
+    assert rig.radio_out() == [QUERY_1000_600_90]
+    assert rig.core.radio.queries == 1
+    # the reply within budget runs the step: aim -> drive (trail: no HEAD)
+    rig.core.radio_bytes(REPLY_37_12, t + 0.3125)
+    rig.tick(t + 0.3125)
+    assert rig.core.nav.state == DRIVE
+    assert rig.radio_out() == [STATE[DRIVE]]
+    assert rig.commands() == []
+    assert rig.core.reading == (37, 12)
+    # next cycle: query again, reply -> VEL2
+    rig.tick(t + 0.5)
+    assert rig.radio_out() == [QUERY_1000_600_90]
+    rig.core.radio_bytes(REPLY_37_12, t + 0.5625)
+    rig.tick(t + 0.5625)
+    # e = 25: left (300*59 + 200*41)//100 = 259 -> 12 units, right 300 -> 15 units
+    assert rig.commands() == [VEL2_12_15]
+    assert rig.core.radio.replies == 2
+    assert rig.core.radio.misses == 0
+    assert rig.core.radio.rtt_max == pytest.approx(0.0625)
+
+
+def test_trail_query_is_dle_stuffed() -> None:
+    rig = Rig(start=START, rid=16)
+    rig.sip = Sip(x=100, y=0, th=0)
+    t = rig.up()
+    # DefineTarget rid 16 = 0x10: stuffed as 10 10
+    rig.core.radio_bytes(bytes.fromhex("10 02 10 10 FE 10 10 88 13 AC 0D 2D 00 10 03"), t)
+    # StateReport 84 10 01 -> 84 10 10 01
+    assert rig.radio_out() == [bytes.fromhex("10 02 10 10 84 10 10 01 10 03")]
+    rig.tick(t + 0.25)
+    # 03 10 E8 03 58 02 5A 00 -> rid 0x10 doubled
+    assert rig.radio_out() == [bytes.fromhex("10 02 10 10 03 10 10 E8 03 58 02 5A 00 10 03")]
+
+
+def test_no_query_while_idle() -> None:
+    rig = Rig(start=START)
+    t = rig.up()
+    rig.tick(t + 0.25)
+    rig.tick(t + 0.5)
+    assert rig.radio_out() == []
+    assert rig.core.radio.queries == 0
+
+
+def test_one_query_in_flight() -> None:
+    rig, t = trail_rig()
+    rig.tick(t + 0.25)
+    rig.tick(t + 0.3125)   # no reply yet, within budget
+    assert rig.core.radio.misses == 0
+    assert rig.radio_out() == [QUERY_1000_600_90]
+
+
+def test_no_reply_is_a_miss_and_the_wheels_stay() -> None:
+    rig, t = trail_rig()
+    rig.tick(t + 0.25)
+    rig.tick(t + 0.375)     # budget over
+    assert rig.core.radio.misses == 1
+    assert rig.core.server_lost is False
+    assert rig.core.nav.state == AIM    # no step ran
+    assert rig.commands() == []
+
+
+def test_late_reply_is_counted() -> None:
+    rig, t = trail_rig()
+    rig.tick(t + 0.25)
+    rig.tick(t + 0.375)
+    rig.core.radio_bytes(REPLY_37_12, t + 0.4)
+    assert rig.core.radio.late == 1
+    assert rig.core.radio.replies == 0
+
+
+def test_misses_in_a_row_stop_the_robot_until_replies_return() -> None:
+    rig, t = trail_rig()
+    # get to DRIVE first
+    rig.tick(t + 0.25)
+    rig.core.radio_bytes(REPLY_37_12, t + 0.3125)
+    rig.tick(t + 0.3125)
+    rig.commands()
+    # three cycles without a reply (misses = 3)
+    for k in range(3):
+        base = t + 0.5 + 0.25 * k
+        rig.tick(base)
+        rig.tick(base + 0.125)
+        assert rig.core.radio.misses == k + 1
+        if k < 2:
+            assert rig.core.server_lost is False
+            assert rig.commands() == []
+    assert rig.core.server_lost is True
+    assert rig.core.radio.losses == 1
+    assert rig.commands() == [RVEL0, MOVE0, VEL2_00]
+    assert rig.core.status()["server_lost"] is True
+    # a fourth miss does not stop again
+    rig.tick(t + 1.25)
+    rig.tick(t + 1.375)
+    assert rig.core.radio.misses == 4
+    assert rig.core.radio.losses == 1
+    assert rig.commands() == []
+    # recovery
+    rig.tick(t + 1.5)
+    rig.core.radio_bytes(REPLY_37_12, t + 1.5625)
+    rig.tick(t + 1.5625)
+    assert rig.core.server_lost is False
+    assert rig.commands() == [VEL2_12_15]
+
+
+def test_misses_reset_by_a_reply() -> None:
+    rig, t = trail_rig()
+    rig.tick(t + 0.25)
+    rig.tick(t + 0.375)          # miss
+    rig.tick(t + 0.5)
+    rig.tick(t + 0.625)          # miss
+    rig.tick(t + 0.75)
+    rig.core.radio_bytes(REPLY_37_12, t + 0.8125)
+    rig.tick(t + 0.8125)         # reply: the run of misses ends
+    rig.tick(t + 1.0)
+    rig.tick(t + 1.125)          # miss
+    rig.tick(t + 1.25)
+    rig.tick(t + 1.375)          # miss
+    assert rig.core.radio.misses == 4
+    assert rig.core.server_lost is False
+
+
+def test_echo_is_answered() -> None:
+    rig = Rig()
+    t = rig.up()
+    rig.core.radio_bytes(ECHO_AB, t)
+    assert rig.radio_out() == [ECHO_REPLY_AB]
+
+
+def test_report_sonar() -> None:
+    rig = Rig()
+    # sonar 0: 500 mm -> 50 cm; sonar 2: 160 mm -> 16 cm = 0x10; the others default 500 cm
+    rig.sip = Sip(sonars=((0, 500), (2, 160)))
+    t = rig.up()
+    rig.core.radio_bytes(REPORT_SONAR, t)
+    # 81 01 | N 16 = 0x10 | 32 00 | F4 01 | 10 00 | F4 01 x 13, every 0x10 doubled
+    expected = bytes.fromhex("10 02 10 10 81 01 10 10 32 00 F4 01 10 10 00"
+                             + " F4 01" * 13 + " 10 03")
+    assert rig.radio_out() == [expected]
+
+
+def test_report_sonar_with_a_high_sonar_number() -> None:
+    rig = Rig()
+    rig.sip = Sip(sonars=((31, 1000),))
+    t = rig.up()
+    rig.core.radio_bytes(REPORT_SONAR, t)
+    out = rig.radio_out()
+    assert len(out) == 1
+    assert out[0].startswith(bytes.fromhex("10 02 10 10 81 01"))
+
+
+def test_stop_halts() -> None:
+    rig, t = trail_rig()
+    rig.core.radio_bytes(STOP, t + 0.2)
+    assert rig.core.nav.state == IDLE
+    # the stop pair, twice
+    assert rig.commands() == [RVEL0, MOVE0, RVEL0, MOVE0]
+    assert rig.radio_out() == [STATE[IDLE]]
+
+
+def test_restart_acks_and_syncs_again() -> None:
+    rig = Rig()
+    t = rig.up()
+    rig.core.radio_bytes(RESTART, t + 0.1)
+    assert rig.radio_out() == [RESTART_ACK]
+    assert rig.pio == [SYNC0]           # the halt is dropped: the link is no longer up
+    assert rig.core.link.up is False
+    assert rig.core.link.step == 0
+    assert rig.core.link.stats.syncs == 2
+
+
+def test_restart_while_driving_goes_idle() -> None:
+    rig, t = trail_rig()
+    rig.core.radio_bytes(RESTART, t + 0.2)
+    assert rig.radio_out() == [RESTART_ACK, STATE[IDLE]]
+    assert rig.core.nav.state == IDLE
+
+
+def test_head_is_sent_in_the_odometry_frame() -> None:
+    rig = Rig(mode="goal", start=START)
+    t = rig.up()                          # odometry (0, 0, 0) = map (1000, 500, 90)
+    rig.core.radio_bytes(TARGET_0_500_0, t + 0.1)
+    assert rig.radio_out() == [STATE[AIM]]
+    rig.tick(t + 0.25)
+    # bearing from (1000, 500) to (0, 500) = 180 (map); odometry 180 - 90 = 90
+    assert rig.core.nav.heading_goal == 180
+    assert rig.commands() == [HEAD90]
+    assert rig.radio_out() == [STATE[TURN]]
+
+
+def test_head_wraps_below_zero() -> None:
+    rig = Rig(mode="goal", start=(0.0, 0.0, 270.0))
+    t = rig.up()
+    # target (1000, 0): bearing 0 (map); odometry (0 - 270) % 360 = 90
+    rig.core.radio_bytes(bytes.fromhex("10 02 10 10 FE 01 E8 03 00 00 00 00 10 03"), t)
+    rig.tick(t + 0.25)
+    assert rig.commands() == [HEAD90]
+
+
+def test_stall_backs_off_through_move() -> None:
+    rig = Rig(mode="goal")
+    t = rig.up()
+    rig.core.nav.define_target(5000, 0)
+    rig.tick(t + 0.25)                    # aim: heading 0 already
+    rig.tick(t + 0.5)                     # turn done -> drive
+    assert rig.core.nav.state == DRIVE
+    rig.commands()
+    rig.sip = Sip(stall_bumpers=0x0001)
+    rig.tick(t + 0.75)
+    assert rig.commands() == [RVEL0, MOVE0, BACK200]
+    assert rig.core.nav.stats.stalls == 1
+
+
+def test_status() -> None:
+    rig = Rig(start=START)
+    rig.sip = Sip(x=100, y=0, th=0, l_vel=100, r_vel=200)
+    rig.up()
+    s = rig.core.status()
+    assert (s["x"], s["y"], s["heading"], s["v"]) == (1000, 600, 90, 150)
+    assert s["state"] == "idle"
+
+
+def test_pose_type() -> None:
+    rig = Rig()
+    assert rig.core.pose == MapPose(0.0, 0.0, 0)
