@@ -16,4 +16,4 @@ expect:
   contacts: 0
   stalls: 0
   obstacles: {min: 1}
-  clearance_mm: {min: 0}
+  clearance_mm: {min: 50}

@@ -28,7 +28,7 @@ def test_defaults() -> None:
     assert c.sync_step == 1.0
     assert c.sip_timeout == 2.0
     assert c.near == 300
-    assert c.detour == 1000
+    assert c.detour == 1500
     assert c.angular_limit == 10
     assert c.goal_gain == 2.0
     assert c.stall_backoff == 200
@@ -66,7 +66,7 @@ def test_parse_overrides_a_few_keys_and_nested_fuzzy() -> None:
     assert c.fuzzy.high == FuzzyParams().high   # not given: the default
     # untouched keys keep their defaults
     assert c.dt == 0.2
-    assert c.detour == 1000
+    assert c.detour == 1500
 
 
 def test_unknown_key_is_located() -> None:

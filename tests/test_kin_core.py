@@ -408,7 +408,7 @@ def test_stall_backs_off_through_move() -> None:
     rig.tick(t + 0.5)                     # turn done -> drive
     assert rig.core.nav.state == DRIVE
     rig.commands()
-    rig.sip = Sip(stall_bumpers=0x0001)
+    rig.sip = Sip(stall_bumpers=0x0003)   # left wheel stalled, front bumper 1 pressed
     rig.tick(t + 0.75)
     assert rig.commands() == [RVEL0, MOVE0, BACK200]
     assert rig.core.nav.stats.stalls == 1

@@ -44,6 +44,7 @@ HALT = Action("halt")
 
 def goal_nav(**kw) -> Navigator:
     kw.setdefault("fuzzy", FUZZY)
+    kw.setdefault("detour", 1000)  # the hand-worked detour points use 1000 mm
     return Navigator(KinConfig(mode="goal", **kw))
 
 
@@ -314,7 +315,7 @@ def test_rebound_without_kick_when_far_from_straight() -> None:
 def test_stall_during_drive_backs_off_and_holds() -> None:
     nav = goal_nav()
     driving(nav)
-    nav.step(1.0, MapPose(0, 0, 45), CLEAR, True)
+    nav.step(1.0, MapPose(0, 0, 45), CLEAR, True, front_bumper=True)
     assert take(nav) == ([HALT, Action("back", 200)], [StateReport(1, OBSTACLE)])
     assert nav.stats.stalls == 1
     assert nav.state == OBSTACLE
@@ -325,6 +326,17 @@ def test_stall_during_drive_backs_off_and_holds() -> None:
     actions, reports = take(nav)
     assert actions[0] == HALT and actions[1].kind == "head"
     assert nav.state == REBOUND_TURN
+
+
+def test_side_stall_does_not_back_up_and_kicks_the_rebound() -> None:
+    nav = goal_nav()
+    driving(nav)
+    nav.step(1.0, MapPose(0, 0, 45), CLEAR, True)   # stalled, no front bumper
+    assert take(nav) == ([HALT], [StateReport(1, OBSTACLE)])
+    nav.step(1.2, MapPose(0, 0, 45), CLEAR, False)
+    # all ranges 500: sigma1 = 0 -> raw 0, nothing ahead; a stall kicks it anyway: 0 + 45
+    assert nav.last_rebound == 45
+    assert nav.heading_goal == 90
 
 
 def test_stall_while_turning_is_ignored() -> None:

@@ -38,7 +38,7 @@ class KinConfig:
     sync_step: float = 1.0        # s: longest wait per start-up step (thesis: 1 s)
     sip_timeout: float = 2.0      # s without a SIP → sync again
     near: int = 300               # mm: NEAR, arrival radius
-    detour: int = 1000            # mm: DETOUR, length of a rebound leg
+    detour: int = 1500            # mm: DETOUR, length of a rebound leg
     angular_limit: int = 10       # deg: a HEAD turn is done within this
     goal_gain: float = 2.0        # go-to-goal: e = gain × heading error (deg)
     turn_timeout: float = 8.0     # s: a HEAD turn not done by then is sent again

@@ -171,7 +171,7 @@ class KinematicCore:
 
     def _step(self, now: float, reading: tuple[int, int] | None) -> None:
         r = self.link.robot
-        self.nav.step(now, self.pose, r.sonar, r.stall, reading)
+        self.nav.step(now, self.pose, r.sonar, r.stall, reading, r.front_bumper)
 
     # --- bytes out ---
     def _flush(self, now: float) -> None:

@@ -26,7 +26,7 @@ entered (a :class:`StateReport` never shows them).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from mcu.kin.config import KinConfig
 from mcu.kin.fuzzy import FuzzyController, FuzzyOutput
@@ -96,6 +96,7 @@ class Navigator:
         self._turn_sent = 0.0
         self._hold_until = 0.0
         self._detour_from = (0.0, 0.0)
+        self._stalled = False
 
     # --- commands from the radio ---
     def define_target(self, x: float, y: float, heading: int | None = None) -> None:
@@ -112,15 +113,20 @@ class Navigator:
 
     # --- the Δt step ---
     def step(self, now: float, pose: MapPose, sonar: list[int], stall: bool,
-             reading: tuple[int, int] | None = None) -> None:
+             reading: tuple[int, int] | None = None, front_bumper: bool = False) -> None:
         if self.state == IDLE or now < self._hold_until:
             return
         sonar = sonar[:FRONT]
         if stall and self.state in (DRIVE, DETOUR_DRIVE):
-            # check_stall: back away, then treat it as an obstacle
+            # check_stall: back away if the front bumpers touch (backing from a side contact
+            # can run into the obstacle), then rebound with the straight-ahead kick: the
+            # robot is against the obstacle, whatever the sonars make of it
             self.stats.stalls += 1
-            self.actions += [Action("halt"), Action("back", self.config.stall_backoff)]
-            self._hold_until = now + self.config.stall_backoff / 200.0 + 0.5
+            self.actions.append(Action("halt"))
+            self._stalled = True
+            if front_bumper and self.config.stall_backoff:
+                self.actions.append(Action("back", self.config.stall_backoff))
+                self._hold_until = now + self.config.stall_backoff / 200.0 + 0.5
             self._enter(OBSTACLE)
             return
         handler = {AIM: self._aim, TURN: self._turn, DRIVE: self._drive,
@@ -211,8 +217,11 @@ class Navigator:
 
     def _obstacle(self, now: float, pose: MapPose, sonar: list[int], reading) -> None:
         self.actions.append(Action("halt"))
-        rb = rebound_angle(sonar, self.limits, self.config.sptab, tuple(self.config.kick),
-                           self.config.straight)
+        kick = tuple(self.config.kick)
+        rb = rebound_angle(sonar, self.limits, self.config.sptab, kick, self.config.straight)
+        if self._stalled and rb.angle == rb.raw and abs(rb.raw) < self.config.straight:
+            rb = replace(rb, angle=rb.raw + (kick[0] if rb.raw >= 0 else kick[1]))
+        self._stalled = False
         self.stats.rebounds += 1
         self.last_rebound = rb.angle
         self.reports.append(radio.ReboundReport(self.config.rid, rb.sigma1, rb.sigma2,
