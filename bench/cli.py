@@ -14,13 +14,17 @@ from bench.clock import MonotonicClock
 from bench.config import Wiring
 from bench.control import FAULT_FIELDS, request
 from bench.errors import BenchError
+from bench.experiment.spec import SpecError
+from bench.goal import GoalError, check_goal
 from bench.panel import build_world
 from bench.runner import read_state, run_bench
 from bench.scenario import ScenarioError, check_bindings, parse_scenario
 from bench.sniff import capture_path, follow_lines, render
 from bench.wiring import WiringError, load_wiring
+from ground.map_editor import ranged_int
 from emulators.registry import KINDS as EMULATOR_KINDS
 from emulators.world import WorldError
+from mcu.kin.config import ConfigError
 from wires.registry import PROTOCOLS
 
 DEFAULT_WIRING = "wiring.yaml"
@@ -44,7 +48,8 @@ def choose_run_dir(given: str | None, wiring: Wiring) -> str:
 
 def cmd_up(args: argparse.Namespace) -> int:
     wiring = _load(args.wiring)
-    return asyncio.run(run_bench(wiring, choose_run_dir(args.run_dir, wiring), args.duration))
+    return asyncio.run(run_bench(wiring, choose_run_dir(args.run_dir, wiring), args.duration,
+                                 forever=args.forever))
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -53,6 +58,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     timeline = parse_scenario(list(wiring.scenario), wiring.source, wiring.scenario_lines)
     sayers = {e.name: None for e in wiring.emulators.values() if e.kind == "voice"}
     check_bindings(timeline, world, sayers, wiring.source, wiring.scenario_lines)
+    check_goal(wiring, world)
     print(f"{args.wiring}: ok: {len(wiring.wires)} wire(s), {len(wiring.emulators)} "
           f"emulator(s), {len(wiring.programs)} program(s)")
     return 0
@@ -118,6 +124,63 @@ def cmd_io(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_scenario(args: argparse.Namespace) -> int:
+    from bench.experiment.run import main_scenario
+    return main_scenario(args.name, args.out, args.list, args.check, args.short)
+
+
+ROBOT_COMMANDS = ("stop", "restart", "sonar", "echo")
+
+
+def radio_port(args: argparse.Namespace) -> str:
+    """``--port``, else the running bench's published radio end ``--end``."""
+    if args.port:
+        return args.port
+    try:
+        ports = read_state(args.run_dir)["ports"]
+    except FileNotFoundError:
+        raise BenchError(f"no bench is running in {args.run_dir}; give --port") from None
+    if args.end not in ports:
+        raise BenchError(f"the bench has no end {args.end!r} (ends: {', '.join(ports)})")
+    return ports[args.end]
+
+
+def send_radio(args: argparse.Namespace, message: object) -> int:
+    import serial
+
+    from wires import radio
+    where = radio_port(args)
+    try:
+        with serial.serial_for_url(where, args.baud, timeout=0) as port:
+            port.write(radio.frame(message))  # type: ignore[arg-type]
+            port.flush()
+    except (OSError, serial.SerialException) as e:
+        raise BenchError(f"{where}: {e}") from None
+    print(f"{where}: {radio.describe(message)}")  # type: ignore[arg-type]
+    return 0
+
+
+def cmd_target(args: argparse.Namespace) -> int:
+    from wires import radio
+    return send_radio(args, radio.DefineTarget(args.rid, args.x, args.y, args.heading))
+
+
+def cmd_robot(args: argparse.Namespace) -> int:
+    from wires import radio
+    message = {"stop": radio.Stop(args.rid), "restart": radio.Restart(args.rid),
+               "sonar": radio.ReportSonar(args.rid),
+               "echo": radio.Echo(args.rid, b"ping")}[args.what]
+    return send_radio(args, message)
+
+
+def _radio_options(sp: argparse.ArgumentParser) -> None:
+    sp.add_argument("--rid", type=ranged_int(0, 255), default=1, help="robot id (default 1)")
+    sp.add_argument("--port", help="radio port or URL (default: the running bench's --end)")
+    sp.add_argument("--end", default="radio.ground", help="published end (default %(default)s)")
+    sp.add_argument("--baud", type=int, default=9600)
+    sp.add_argument("--run-dir", default=DEFAULT_RUN_DIR)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="prabench", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -126,6 +189,8 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("wiring", nargs="?", default=DEFAULT_WIRING)
     up.add_argument("--for", dest="duration", type=float, metavar="SECONDS")
     up.add_argument("--run-dir", help=f"default: bench.run_dir or ./{DEFAULT_RUN_DIR}")
+    up.add_argument("--forever", action="store_true",
+                    help="keep running after the wiring's goal (until Ctrl-C or --for)")
     up.set_defaults(func=cmd_up)
 
     check = sub.add_parser("check", help="validate a wiring file")
@@ -166,6 +231,28 @@ def build_parser() -> argparse.ArgumentParser:
     for sp in (io_set, io_get):
         sp.add_argument("--run-dir", default=DEFAULT_RUN_DIR)
     io.set_defaults(func=cmd_io)
+
+    sc = sub.add_parser("scenario", help="run a thesis experiment on the virtual rig")
+    sc.add_argument("name", nargs="?", help="a scenarios/ name or a file (default: all)")
+    sc.add_argument("--out", default="run/scenarios", help="PNG + JSON go here")
+    sc.add_argument("--list", action="store_true", help="list the scenarios")
+    sc.add_argument("--short", action="store_true", help="only the short ones")
+    sc.add_argument("--check", action="store_true",
+                    help="exit 1 when a run misses its expectations")
+    sc.set_defaults(func=cmd_scenario)
+
+    tg = sub.add_parser("target", help="send a robot a goal on the radio (DefineTarget)")
+    i16 = ranged_int(-0x8000, 0x7FFF)
+    tg.add_argument("x", type=i16, help="mm")
+    tg.add_argument("y", type=i16, help="mm")
+    tg.add_argument("heading", type=i16, nargs="?", default=0, help="degrees (default 0)")
+    _radio_options(tg)
+    tg.set_defaults(func=cmd_target)
+
+    rb = sub.add_parser("robot", help="send a robot a radio command")
+    rb.add_argument("what", choices=ROBOT_COMMANDS)
+    _radio_options(rb)
+    rb.set_defaults(func=cmd_robot)
     return p
 
 
@@ -173,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (WiringError, WorldError, ScenarioError) as e:
+    except (WiringError, WorldError, ScenarioError, GoalError, SpecError, ConfigError) as e:
         print(e, file=sys.stderr)
         return 2
     except BenchError as e:

@@ -115,3 +115,5 @@ class Wiring:
     world_lines: Mapping[str, int] = field(default_factory=dict)  # "world.walls[0]" -> line
     scenario: tuple[Any, ...] = ()  # timed events, plain data (checked by bench.scenario)
     scenario_lines: Mapping[str, int] = field(default_factory=dict)  # "scenario[0].at" -> line
+    goal: Mapping[str, Any] = field(default_factory=dict)  # plain data (checked by bench.goal)
+    goal_lines: Mapping[str, int] = field(default_factory=dict)

@@ -17,8 +17,13 @@ from bench.clock import LoopClock
 from bench.config import FaultSettings, Wiring
 from bench.endpoints import KINDS, Endpoint, EndpointContext
 from bench.errors import BenchError, ControlError
-from bench.scenario import (ScenarioRunner, Timeline, check_bindings, needs_simulation,
-                            parse_scenario)
+from bench.scenario import (
+    ScenarioRunner,
+    Timeline,
+    check_bindings,
+    needs_simulation,
+    parse_scenario,
+)
 from bench.scheduler import Scheduler
 from bench.simulation import Simulation
 from bench.tap import Capture

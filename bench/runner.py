@@ -19,9 +19,9 @@ from bench.clock import LoopClock
 from bench.config import Wiring
 from bench.control import ControlServer
 from bench.errors import BenchError
-from bench.panel import Panel
+from bench.goal import GoalWatcher, check_goal
+from bench.panel import Panel, build_world
 from bench.supervisor import Supervisor
-
 
 STATE_FILE = "bench.json"
 
@@ -38,7 +38,9 @@ def ports_table(panel: Panel) -> list[str]:
 
 
 async def run_bench(wiring: Wiring, run_dir: str, duration: float | None = None,
-                    out: TextIO = sys.stdout) -> int:
+                    out: TextIO = sys.stdout, forever: bool = False) -> int:
+    """Run until Ctrl-C/SIGTERM, ``duration``, or the wiring's goal (unless ``forever``).
+    Exit status: 0, or 1 when a goal was set and not reached."""
     clock = LoopClock()
     t0 = clock.now()
 
@@ -48,10 +50,14 @@ async def run_bench(wiring: Wiring, run_dir: str, duration: float | None = None,
 
     run_dir = os.path.abspath(run_dir)
     refuse_if_running(run_dir)
-    panel = Panel(wiring, run_dir, clock, report)
+    world = build_world(wiring)
+    goal = check_goal(wiring, world)
+    panel = Panel(wiring, run_dir, clock, report, world)
     await panel.start()
     control: ControlServer | None = None
     supervisor: Supervisor | None = None
+    watcher: GoalWatcher | None = None
+    status = 0
     state_path = os.path.join(run_dir, STATE_FILE)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
@@ -70,13 +76,24 @@ async def run_bench(wiring: Wiring, run_dir: str, duration: float | None = None,
                                 report, wiring.bench.grace)
         control.extra_status = supervisor.status
         await supervisor.start()
-        report(f"bench up: {len(panel.wires)} wire(s), {len(wiring.programs)} program(s)"
-               + (f", for {duration:g} s" if duration is not None else "; Ctrl-C to stop"))
+        if goal is not None and not forever:
+            watcher = GoalWatcher(goal, panel, clock, report, run_dir)
+            watcher.on_done = stop.set
+            watcher.start()
+        ends = ("for {:g} s".format(duration) if duration is not None else
+                "until the goal or Ctrl-C" if watcher else "Ctrl-C to stop")
+        report(f"bench up: {len(panel.wires)} wire(s), {len(wiring.programs)} program(s); "
+               + ends)
         try:
             await asyncio.wait_for(stop.wait(), duration)
         except asyncio.TimeoutError:
             pass
         report("stopping")
+        if watcher is not None:
+            watcher.stop()
+            for line in watcher.finish():
+                report(line)
+            status = 0 if watcher.reached else 1
     finally:
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
@@ -88,7 +105,7 @@ async def run_bench(wiring: Wiring, run_dir: str, duration: float | None = None,
         if os.path.exists(state_path):
             os.unlink(state_path)
     report("bench down")
-    return 0
+    return status
 
 
 def refuse_if_running(run_dir: str) -> None:

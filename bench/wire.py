@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import zlib
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -72,6 +73,7 @@ class Wire:
         self.spec = spec
         self.endpoints = endpoints
         self.capture = capture
+        self.listeners: list[Callable[[str, bytes], None]] = []  # (sender end, burst)
         self._scheduler = scheduler
         self._report = report
         self.faults = spec.faults
@@ -115,6 +117,8 @@ class Wire:
     def on_data(self, src: Endpoint, data: bytes) -> None:
         now = self._scheduler.clock.now()
         self.capture.record(now, data, sender=src.name)
+        for listen in self.listeners:
+            listen(src.name, data)
         if self.spec.collisions and self._char_time > 0:
             data = self._collide(now, src, data)
         tx = self._effective(src)

@@ -26,8 +26,17 @@ from typing import Any, Callable, Collection, Mapping
 import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
-from bench.config import (ENDPOINT_KINDS, RESTART_POLICIES, BenchSettings, EmulatorSpec,
-                          EndSpec, FaultSettings, ProgramSpec, WireSpec, Wiring)
+from bench.config import (
+    ENDPOINT_KINDS,
+    RESTART_POLICIES,
+    BenchSettings,
+    EmulatorSpec,
+    EndSpec,
+    FaultSettings,
+    ProgramSpec,
+    WireSpec,
+    Wiring,
+)
 from bench.errors import BenchError, Problem, ProblemsError
 from bench.files import UnreadableFile, read_text
 from bench.line import BYTESIZES, PARITIES, STOPBITS, LineSettings
@@ -431,6 +440,7 @@ TOP_FIELDS = {
     "programs": _Field(_named("program", PROGRAM_FIELDS), {}, "name -> program"),
     "world": _Field(_data_map, {}, "shared world data, passed through"),
     "scenario": _Field(_data_list, [], "timed events, passed through (bench.scenario)"),
+    "goal": _Field(_data_map, {}, "when a run has succeeded, passed through (bench.goal)"),
 }
 
 
@@ -581,7 +591,8 @@ def parse_wiring(text: str, source: str = "wiring.yaml", *,
                         yaml_lines(top.nodes["world"], "world") if "world" in top.nodes
                         else {}, tuple(top["scenario"]),
                         yaml_lines(top.nodes["scenario"], "scenario")
-                        if "scenario" in top.nodes else {})
+                        if "scenario" in top.nodes else {}, top["goal"],
+                        yaml_lines(top.nodes["goal"], "goal") if "goal" in top.nodes else {})
     if ctx.problems or top is None:
         problems = list(dict.fromkeys(ctx.problems))  # an aliased node may report twice
         raise WiringError(sorted(problems, key=lambda p: p.line))

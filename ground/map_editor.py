@@ -118,7 +118,7 @@ def pose_arg(text: str) -> list[float]:
     return _numbers(text, 3, "x,y,th_deg")
 
 
-def _ranged_int(low: int, high: int | None) -> Callable[[str], int]:
+def ranged_int(low: int, high: int | None) -> Callable[[str], int]:
     """An argparse type: an integer in ``low..high`` (no upper bound when ``high`` is None)."""
     def parse(text: str) -> int:
         try:
@@ -483,7 +483,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     new = sub.add_parser("new", help="create an empty map")
     new.add_argument("map")
-    new.add_argument("--size", type=_ranged_int(1, None), required=True, metavar="N",
+    new.add_argument("--size", type=ranged_int(1, None), required=True, metavar="N",
                      help="cells per side")
     new.add_argument("--force", action="store_true", help="overwrite an existing file")
     _add_cell(new)
@@ -497,9 +497,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="circular arc, angles in degrees from +x, CCW if END > START")
     shape.add_argument("--s-curve", type=s_curve_arg, metavar='"X0,Y0,LENGTH,AMPL,HEADING"',
                        help="an S bend of LENGTH along HEADING (degrees) ending AMPL to the left")
-    draw.add_argument("--width", type=_ranged_int(1, None), default=4, metavar="CELLS",
+    draw.add_argument("--width", type=ranged_int(1, None), default=4, metavar="CELLS",
                       help="trail width in cells (default 4)")
-    draw.add_argument("--peak", type=_ranged_int(1, MAX_PHEROMONE), default=100,
+    draw.add_argument("--peak", type=ranged_int(1, MAX_PHEROMONE), default=100,
                       help="intensity on the centre line, 1..127 (default 100)")
     draw.add_argument("--profile", choices=trails.PROFILES, default="linear",
                       help="intensity across the trail (default linear)")
@@ -523,7 +523,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--start", type=pose_arg, default=[0.0, 0.0, 0.0],
                         metavar='"X,Y,TH"', help="the trajectory's origin on the map "
                         "(mm, mm, degrees; default 0,0,0)")
-    render.add_argument("--dpi", type=_ranged_int(10, 1000), default=100,
+    render.add_argument("--dpi", type=ranged_int(10, 1000), default=100,
                         help=f"pixels per inch of the {FIGURE_INCHES[0]:g} x "
                         f"{FIGURE_INCHES[1]:g} in figure (default 100)")
     _add_cell(render)
@@ -531,7 +531,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     show = sub.add_parser("show", help="print the map as ASCII")
     show.add_argument("map")
-    show.add_argument("--width", type=_ranged_int(3, None), default=None, metavar="COLUMNS",
+    show.add_argument("--width", type=ranged_int(3, None), default=None, metavar="COLUMNS",
                       help="at most this many columns (default: the terminal's width)")
     _add_cell(show)
     show.set_defaults(func=cmd_show)

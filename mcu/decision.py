@@ -31,6 +31,7 @@ from pymodbus.exceptions import ModbusException
 from bench.clock import MonotonicClock
 from bench.stop import StopFlag
 from mcu.io_map import IoMap, MapError, Point, load_map
+from mcu.rdpl.compiler import CompileError, compile_program
 from mcu.rdpl.vm import Machine, MoveCommand, ProgramError, TickSource
 from wires import radio
 
@@ -293,12 +294,21 @@ def run(core: DecisionCore, io: ModbusIo, radio_port: RadioPort, rid: int, clock
     return stats
 
 
+def load_program(path: str) -> bytes:
+    """The binary to run: an RDPL binary, or an ``.src`` file compiled on the spot (its
+    errors are :class:`CompileError`, ``file:line: message``)."""
+    if path.endswith(".src"):
+        return compile_program(Path(path).read_text(encoding="utf-8"), path)
+    return Path(path).read_bytes()
+
+
 # --- command line ---------------------------------------------------------------------------------
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m mcu.decision",
                                 description="Run an RDPL program against MODBUS I/O modules.")
-    p.add_argument("--program", required=True, help="RDPL binary (python -m mcu.rdpl.compiler)")
+    p.add_argument("--program", required=True,
+                   help="RDPL binary (rdplc), or an .src file compiled at start")
     p.add_argument("--modbus", required=True, help="MODBUS RTU line: device path or URL")
     p.add_argument("--radio", required=True, help="radio port: device path or URL")
     p.add_argument("--rid", type=int, default=1, help="robot id of the targets (default 1)")
@@ -330,12 +340,16 @@ def main(argv: list[str] | None = None) -> int:
 
     clock = MonotonicClock()
     try:
-        program = Path(args.program).read_bytes()
+        program = load_program(args.program)
         io_map = load_map(args.map)
         core = DecisionCore(program, io_map, clock)
         radio_port = serial.serial_for_url(args.radio, args.radio_baud, timeout=0)
     except MapError as e:
         for line in e.messages:
+            log.error("%s", line)
+        return 1
+    except CompileError as e:
+        for line in str(e).splitlines():
             log.error("%s", line)
         return 1
     except ProgramError as e:

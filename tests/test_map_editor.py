@@ -22,7 +22,7 @@ pytestmark = pytest.mark.timeout(60)
 
 ROOT = Path(__file__).resolve().parent.parent
 MAPS = ROOT / "maps"
-EXAMPLES = ("straight", "right_angle", "s_curve", "arbitrary")
+EXAMPLES = ("straight", "right_angle", "s_curve", "arbitrary", "house")
 
 
 def run(capsys, *argv: str) -> tuple[int, str, str]:

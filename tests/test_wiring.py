@@ -171,7 +171,7 @@ CASES = [
      "wiring.yaml:1: (document): expected a mapping, got 'just text'"),
     ("unknown-section", "wires: {}\nwirez: {}\n",
      "wiring.yaml:2: wirez: unknown section (expected one of: bench, wires, emulators, "
-     "programs, world, scenario)"),
+     "programs, world, scenario, goal)"),
     ("unknown-field", f"wires:\n  console:\n    bauds: 9600\n    {PTY_PAIR}\n",
      "wiring.yaml:3: wires.console.bauds: unknown field (expected one of: baud, bytesize, "
      "parity, stopbits, pacing, strict_line, medium, collisions, protocol, faults, ends)"),
@@ -406,7 +406,7 @@ def test_all_problems_are_reported_sorted_by_line():
         "wiring.yaml:6: wires.w: duplicate wire name 'w' (first defined at line 2)",
         "wiring.yaml:8: programs.p.cmd: must not be empty",
         "wiring.yaml:9: wirez: unknown section (expected one of: bench, wires, emulators, "
-        "programs, world, scenario)",
+        "programs, world, scenario, goal)",
     ]
 
 

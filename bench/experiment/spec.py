@@ -23,7 +23,7 @@ from ground import map_editor, trails
 from ground.pheromap import CELL_MM
 from mcu.kin.config import ConfigError, KinConfig, from_mapping
 
-KEYS = ("title", "figure", "map", "trail", "server", "world", "kinematic", "goals",
+KEYS = ("title", "figure", "map", "trail", "server", "world", "wiring", "kinematic", "goals",
         "timeout", "band", "short", "expect", "notes")
 SERVER_KEYS = ("sigma", "aperture", "scale", "cell")
 TRAIL_PIECES = {"polyline": map_editor.points_arg, "arc": map_editor.arc_arg,
@@ -74,7 +74,9 @@ def trail_path(pieces: list[Mapping[str, str]], cell: float = CELL_MM) -> np.nda
     return path[keep]
 
 
-class _Check:
+class Checker:
+    """Collects ``file:line: path: message`` problems of one file."""
+
     def __init__(self, source: str, lines: Mapping[str, int]) -> None:
         self.source, self.lines = source, lines
         self.problems: list[Problem] = []
@@ -92,7 +94,7 @@ class _Check:
 
 def parse_scenario(text: str, source: str) -> Scenario:
     data, lines, problems = read_yaml(text, source)
-    ck = _Check(source, lines)
+    ck = Checker(source, lines)
     ck.problems.extend(problems)
     if not isinstance(data, dict):
         ck.err("(document)", "expected a mapping")
@@ -101,7 +103,11 @@ def parse_scenario(text: str, source: str) -> Scenario:
         if key not in KEYS:
             ck.err(str(key), f"unknown key (expected one of: {', '.join(KEYS)})")
     base = os.path.dirname(os.path.abspath(source))
-    world = _world(data.get("world"), source, lines, ck)
+    if "wiring" in data:  # the world of a bench's wiring file, e.g. the default bench's
+        world_data, world_source, world_lines = _wiring_world(data["wiring"], base, ck)
+    else:
+        world_data, world_source, world_lines = data.get("world"), source, lines
+    world = _world(world_data, world_source, world_lines, ck)
     kin = _kinematic(data.get("kinematic"), source, lines, ck, world)
     goals = _goals(data.get("goals"), ck)
     map_path = data.get("map")
@@ -112,7 +118,7 @@ def parse_scenario(text: str, source: str) -> Scenario:
         map_path = os.path.normpath(os.path.join(base, map_path))
     if kin is not None and kin.mode == "trail" and map_path is None:
         ck.err("map", "trail mode needs a pheromone map")
-    trail = _trail(data.get("trail"), ck)
+    trail = parse_trail(data.get("trail"), ck)
     server = data.get("server") or {}
     if not isinstance(server, dict) or set(server) - set(SERVER_KEYS):
         ck.err("server", f"expected a mapping with keys from {', '.join(SERVER_KEYS)}")
@@ -129,10 +135,24 @@ def parse_scenario(text: str, source: str) -> Scenario:
     return Scenario(name, source, str(data.get("title", name)), str(data.get("figure", "")),
                     world, kin, goals, timeout, map_path, trail, dict(server), band,
                     bool(data.get("short", False)), dict(expect), str(data.get("notes", "")),
-                    data.get("world") or {})
+                    world_data or {})
 
 
-def _world(raw: Any, source: str, lines: Mapping[str, int], ck: _Check) -> World | None:
+def _wiring_world(name: Any, base: str, ck: Checker) -> tuple[Any, str, Mapping[str, int]]:
+    from bench.wiring import WiringError, load_wiring
+    if not isinstance(name, str):
+        ck.err("wiring", f"expected a wiring file name, got {name!r}")
+        return None, "", {}
+    path = os.path.normpath(os.path.join(base, name))
+    try:
+        wiring = load_wiring(path)
+    except WiringError as e:
+        ck.problems.extend(e.problems)
+        return None, path, {}
+    return dict(wiring.world), path, wiring.world_lines
+
+
+def _world(raw: Any, source: str, lines: Mapping[str, int], ck: Checker) -> World | None:
     try:
         return World.from_config(raw, source, lines, prefix="world")
     except WorldError as e:
@@ -140,7 +160,7 @@ def _world(raw: Any, source: str, lines: Mapping[str, int], ck: _Check) -> World
         return None
 
 
-def _kinematic(raw: Any, source: str, lines: Mapping[str, int], ck: _Check,
+def _kinematic(raw: Any, source: str, lines: Mapping[str, int], ck: Checker,
                world: World | None) -> KinConfig | None:
     raw = dict(raw or {}) if isinstance(raw, dict) else raw
     if isinstance(raw, dict) and "start" not in raw and world is not None and world.robots:
@@ -156,7 +176,7 @@ def _kinematic(raw: Any, source: str, lines: Mapping[str, int], ck: _Check,
         return None
 
 
-def _goals(raw: Any, ck: _Check) -> list[tuple[float, float, int]]:
+def _goals(raw: Any, ck: Checker) -> list[tuple[float, float, int]]:
     goals = []
     if not isinstance(raw, list) or not raw:
         ck.err("goals", "expected a list of [x, y] or [x, y, heading] goals")
@@ -171,7 +191,7 @@ def _goals(raw: Any, ck: _Check) -> list[tuple[float, float, int]]:
     return goals
 
 
-def _trail(raw: Any, ck: _Check) -> np.ndarray | None:
+def parse_trail(raw: Any, ck: Checker) -> np.ndarray | None:
     if raw is None:
         return None
     pieces = raw if isinstance(raw, list) else []

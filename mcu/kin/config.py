@@ -45,6 +45,7 @@ class KinConfig:
     stall_backoff: int = 200      # mm backed up after a stall
     reaim_on_full_turn: bool = True  # goal mode: H/L wheel pair → stop and re-aim (HEAD)
     early_return: bool = True     # end a detour once the goal's direction reads free
+    lost_after: float | None = 2.0  # s of qnil in trail mode → steer for the target (None: no)
     fuzzy: FuzzyParams = field(default_factory=FuzzyParams)
     bubble_k: tuple[float, ...] = DEFAULT_K  # K_i of the sensitivity bubble (Fig 6.7)
     bubble_speed: float = 300.0   # mm/s: V of K_i·V·Δt
@@ -115,7 +116,7 @@ _CHECKS: Mapping[str, Callable[[Any], Any]] = {
     "detour": _number(1, 100000, integer=True), "angular_limit": _number(1, 180, integer=True),
     "goal_gain": _number(positive=True), "turn_timeout": _number(0.5, 600.0),
     "stall_backoff": _number(0, 5000, integer=True), "reaim_on_full_turn": _flag,
-    "early_return": _flag, "bubble_k": _numbers(8, _number(0, 1000)),
+    "early_return": _flag, "lost_after": _optional(_number(0.0, 600.0)), "bubble_k": _numbers(8, _number(0, 1000)),
     "bubble_speed": _number(positive=True),
     "limit": _optional(_numbers(8, _number(0, 500, integer=True))),
     "sptab": _numbers(8, _number(-100, 100, integer=True)),

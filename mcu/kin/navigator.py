@@ -68,6 +68,7 @@ class NavStats:
     rebounds: int = 0    # rebound angles computed
     stalls: int = 0
     reaims: int = 0
+    trail_lost: int = 0  # times the trail mode fell back to the target's bearing
 
 
 def wrap180(deg: float) -> float:
@@ -97,6 +98,8 @@ class Navigator:
         self._hold_until = 0.0
         self._detour_from = (0.0, 0.0)
         self._stalled = False
+        self._qnil_since: float | None = None
+        self._lost = False
 
     # --- commands from the radio ---
     def define_target(self, x: float, y: float, heading: int | None = None) -> None:
@@ -185,7 +188,7 @@ class Navigator:
         if detour and self.config.early_return and self._goal_clear(pose, sonar):
             self._restore()
             return
-        if self.config.mode == "trail" and not detour:
+        if self.config.mode == "trail" and not detour and not self._trail_lost(now, reading):
             out = self.fuzzy.step(*(reading or (0, 0)))
         else:
             error = wrap180(bearing(pose, *self.target) - pose.heading)
@@ -200,6 +203,26 @@ class Navigator:
             self.stats.reaims += 1
             self.actions.append(Action("halt"))
             self._restore() if detour else self._enter(AIM)
+
+    def _trail_lost(self, now: float, reading: tuple[int, int] | None) -> bool:
+        """Trail mode: no pheromone on either antenna for ``lost_after`` s (a detour or an
+        overshoot took the robot off the trail) → head for the target by its bearing until
+        the trail is sensed again. The thesis's qnil rule alone (slow, straight) would
+        wander off; ``lost_after: null`` keeps it."""
+        if reading and any(reading):
+            if self._qnil_since is not None and self._lost:
+                self.fuzzy.reset()  # back on the trail: a fresh ė
+            self._qnil_since, self._lost = None, False
+            return False
+        if self._qnil_since is None:
+            self._qnil_since = now
+        lost = (self.config.lost_after is not None
+                and now - self._qnil_since >= self.config.lost_after)
+        if lost and not self._lost:
+            self.stats.trail_lost += 1
+            self.fuzzy.reset()
+        self._lost = lost
+        return lost
 
     def _goal_clear(self, pose: MapPose, sonar: list[int]) -> bool:
         """Fig 6.9/6.10: the goal is visible again when the sonar looking its way reads

@@ -1,0 +1,295 @@
+"""A run's end condition (the wiring's ``goal:`` section): watch the robot, report, judge.
+
+``goal:`` names a world robot and a point; the bench then follows the run: once a second a
+progress line (what the robot MCU says it is doing — decoded from its radio reports — and
+where the robot truly is), and at the end a summary: reached or not, time, distance driven,
+cross-track error against the trail (when one is given), obstacles avoided, contacts, the
+traffic on every wire; ``trajectory.png`` and ``summary.json`` go into the run directory.
+The run ends ``settle`` s after the robot is within ``within`` mm of the point, or at
+``timeout`` (the bench then exits with status 1). ``prabench up --forever`` ignores it.
+
+    goal:
+      robot: robot            # the world robot to watch
+      at: [5000, 3500]        # mm
+      within: 400             # mm (default 400)
+      timeout: 180            # s after the bench is up (default 300)
+      settle: 2.0             # s to wait after arrival (default 2)
+      radio: radio            # wire whose robot reports are decoded (optional)
+      map: maps/house.txt     # drawn under the trajectory (optional, relative to the wiring)
+      trail: [{polyline: "-4000,-1000 3500,-1000"}]   # for the cross-track error (optional)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from bench.clock import LoopClock, Timer
+from bench.errors import Problem, ProblemsError
+from wires import radio
+from wires.base import FrameError
+from wires.dle import DleDecoder
+
+KEYS = ("robot", "at", "within", "timeout", "settle", "radio", "map", "trail")
+SAMPLE_EVERY = 0.1   # s between trajectory samples
+PROGRESS_EVERY = 1.0  # s between progress lines
+
+
+class GoalError(ProblemsError):
+    """The ``goal:`` section is invalid."""
+
+
+@dataclass(frozen=True)
+class GoalSpec:
+    robot: str
+    at: tuple[float, float]
+    within: float = 400.0
+    timeout: float = 300.0
+    settle: float = 2.0
+    radio: str | None = None
+    map: str | None = None
+    trail: np.ndarray | None = field(default=None, compare=False)
+
+
+def parse_goal(data: Mapping[str, Any], source: str, lines: Mapping[str, int],
+               robots: Mapping[str, Any], wires: Mapping[str, Any], base_dir: str
+               ) -> GoalSpec | None:
+    """The goal of a wiring (None when there is none); raises GoalError."""
+    if not data:
+        return None
+    problems: list[Problem] = []
+
+    def err(path: str, message: str) -> None:
+        problems.append(Problem(source, lines.get(path) or lines.get("goal"), path, message))
+
+    for key in data:
+        if key not in KEYS:
+            err(f"goal.{key}", f"unknown key (expected one of: {', '.join(KEYS)})")
+    robot = data.get("robot", next(iter(robots), None))
+    if robot not in robots:
+        err("goal.robot", f"no world robot named {robot!r} (robots: "
+                          f"{', '.join(robots) or 'none'})")
+    at = data.get("at")
+    if not (isinstance(at, list) and len(at) == 2 and all(_is_number(v) for v in at)):
+        err("goal.at", f"expected [x, y] in mm, got {at!r}")
+        at = [0, 0]
+    numbers = {}
+    for key, default in (("within", 400.0), ("timeout", 300.0), ("settle", 2.0)):
+        v = data.get(key, default)
+        if not _is_number(v) or v < 0 or (key != "settle" and v == 0):
+            err(f"goal.{key}", f"expected a positive number, got {v!r}")
+            v = default
+        numbers[key] = float(v)
+    wire = data.get("radio")
+    if wire is not None and wire not in wires:
+        err("goal.radio", f"no wire named {wire!r}")
+    map_path = data.get("map")
+    if map_path is not None:
+        map_path = os.path.join(base_dir, str(map_path))
+        if not os.path.exists(map_path):
+            err("goal.map", f"no such map file: {map_path}")
+    trail = None
+    if data.get("trail") is not None:
+        from bench.experiment.spec import Checker, parse_trail
+        ck = Checker(source, {k[len("goal."):]: v for k, v in lines.items()
+                              if k.startswith("goal.")})
+        trail = parse_trail(data["trail"], ck)
+        problems += [Problem(p.source, p.line or lines.get("goal.trail"), f"goal.{p.path}",
+                             p.message) for p in ck.problems]
+    if problems:
+        raise GoalError(problems)
+    return GoalSpec(str(robot), (float(at[0]), float(at[1])), numbers["within"],
+                    numbers["timeout"], numbers["settle"], wire, map_path, trail)
+
+
+def check_goal(wiring: Any, world: Any) -> GoalSpec | None:
+    """The goal of a loaded wiring, checked against its world and wires."""
+    return parse_goal(wiring.goal, wiring.source, wiring.goal_lines, world.robots,
+                      wiring.wires, os.path.dirname(os.path.abspath(wiring.source)))
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+class RobotReports:
+    """The robot MCU's radio reports, decoded from the bytes its end sends."""
+
+    def __init__(self) -> None:
+        self.decoder = DleDecoder()
+        self.state: int | None = None
+        self.rebounds = 0
+        self.obstacles = 0    # rebound episodes: an obstacle met while driving
+        self.reading: tuple[int, int] | None = None
+        self.queries = 0
+
+    def feed(self, data: bytes) -> None:
+        self.decoder.feed(data)
+        for frame in self.decoder.frames():
+            try:
+                msg = radio.decode_message(frame.payload)
+            except FrameError:
+                continue
+            if isinstance(msg, radio.StateReport):
+                if msg.state == 5 and self.state == 3:  # not a re-rebound on a detour
+                    self.obstacles += 1
+                self.state = msg.state
+            elif isinstance(msg, radio.ReboundReport):
+                self.rebounds += 1
+            elif isinstance(msg, radio.PheromoneQuery):
+                self.queries += 1
+            elif isinstance(msg, radio.PheromoneReply):
+                self.reading = (msg.left, msg.right)
+
+
+class GoalWatcher:
+    """Samples the robot's true pose, prints progress, decides when the run is over."""
+
+    def __init__(self, spec: GoalSpec, panel: Any, clock: LoopClock,
+                 report: Callable[[str], None], run_dir: str) -> None:
+        self.spec, self.panel, self.clock, self.report = spec, panel, clock, report
+        self.run_dir = run_dir
+        self.reports = RobotReports()
+        self.samples: list[tuple[float, float, float, float, bool]] = []
+        self.reached_at: float | None = None
+        self.finished = False
+        self.on_done: Callable[[], None] = lambda: None
+        self._timers: list[Timer] = []
+        self._t0 = clock.now()
+
+    def start(self) -> None:
+        if self.spec.radio is not None:
+            wire = self.panel.wires[self.spec.radio]
+
+            def listen(sender: str, data: bytes) -> None:
+                self.reports.feed(data)  # every member's frames: replies show PL/PR
+
+            wire.listeners.append(listen)
+        self._timers = [self.clock.call_later(SAMPLE_EVERY, self._sample),
+                        self.clock.call_later(PROGRESS_EVERY, self._progress),
+                        self.clock.call_later(self.spec.timeout, self._timeout)]
+
+    def stop(self) -> None:
+        for t in self._timers:
+            t.cancel()
+        self._timers = []
+
+    @property
+    def robot(self):
+        return self.panel.world.robots[self.spec.robot]
+
+    def distance(self) -> float:
+        p = self.robot.pose
+        return math.dist((p.x, p.y), self.spec.at)
+
+    def _sample(self) -> None:
+        r = self.robot
+        now = self.clock.now() - self._t0
+        self.samples.append((now, r.pose.x, r.pose.y, r.pose.th, bool(r.contact)))
+        if self.reached_at is None and self.distance() < self.spec.within:
+            self.reached_at = now
+            self.report(f"goal: {self.spec.robot} is within {self.spec.within:g} mm of "
+                        f"({self.spec.at[0]:g}, {self.spec.at[1]:g}) after {now:.1f} s")
+            self._timers.append(self.clock.call_later(self.spec.settle, self._done))
+        self._timers.append(self.clock.call_later(SAMPLE_EVERY, self._sample))
+
+    def _progress(self) -> None:
+        self.report(self.progress_line())
+        self._timers.append(self.clock.call_later(PROGRESS_EVERY, self._progress))
+
+    def progress_line(self) -> str:
+        r, rep = self.robot, self.reports
+        state = ("no report yet" if rep.state is None else
+                 f"{radio.ROBOT_STATES[rep.state]} ({rep.state})"
+                 if rep.state < len(radio.ROBOT_STATES) else f"state {rep.state}")
+        v = (r.v_left + r.v_right) / 2
+        reading = f", PL/PR {rep.reading[0]}/{rep.reading[1]}" if rep.reading else ""
+        return (f"robot: {state} at ({r.pose.x:.0f}, {r.pose.y:.0f}) "
+                f"{math.degrees(r.pose.th) % 360:.0f}°, {v:.0f} mm/s, "
+                f"{self.distance() / 1000:.2f} m to the goal{reading}; obstacles "
+                f"{rep.obstacles}, contacts {self.contacts()}")
+
+    def contacts(self) -> int:
+        flags = [s[4] for s in self.samples]
+        return sum(1 for a, b in zip([False, *flags], flags) if b and not a)
+
+    def _timeout(self) -> None:
+        self.report(f"goal: not reached within {self.spec.timeout:g} s "
+                    f"({self.distance():.0f} mm away)")
+        self._done()
+
+    def _done(self) -> None:
+        if not self.finished:
+            self.finished = True
+            self.stop()
+            self.on_done()
+
+    @property
+    def reached(self) -> bool:
+        return self.reached_at is not None
+
+    # --- the end ---
+    def summary(self) -> dict[str, Any]:
+        from bench.experiment.metrics import as_dict, track_metrics, travelled
+
+        t = np.array([s[0] for s in self.samples])
+        xy = np.array([(s[1], s[2]) for s in self.samples]).reshape(-1, 2)
+        out: dict[str, Any] = {
+            "reached": self.reached, "time_to_goal_s": self.reached_at,
+            "final_distance_mm": self.distance(),
+            "distance_mm": float(travelled(xy)[-1]) if len(xy) else 0.0,
+            "obstacles": self.reports.obstacles, "rebounds": self.reports.rebounds,
+            "contacts": self.contacts()}
+        if self.spec.trail is not None and len(xy):
+            moving = np.flatnonzero(travelled(xy) > 1.0)  # from the moment it drives
+            if moving.size:
+                m = track_metrics(t[moving[0]:], xy[moving[0]:], self.spec.trail)
+                out.update(rms_xte_mm=m.rms_xte_mm, max_xte_mm=m.max_xte_mm)
+        return as_dict(out)
+
+    def finish(self) -> list[str]:
+        """Write ``trajectory.png`` and ``summary.json``; the summary lines to print."""
+        s = self.summary()
+        wires = {}
+        for name, status in self.panel.status().items():
+            wires[name] = {lane: v["bytes_out"] for lane, v in status["lanes"].items()}
+        lines = [f"run: goal {'REACHED' if s['reached'] else 'NOT reached'}"
+                 + (f" after {s['time_to_goal_s']:.1f} s" if s["reached"] else ""),
+                 f"  distance driven {s['distance_mm'] / 1000:.2f} m, final distance "
+                 f"{s['final_distance_mm']:.0f} mm, obstacles avoided {s['obstacles']} "
+                 f"({s['rebounds']} rebounds), contacts {s['contacts']}"]
+        if "rms_xte_mm" in s:
+            lines.append(f"  cross-track error vs the trail: rms {s['rms_xte_mm']} mm, "
+                         f"max {s['max_xte_mm']} mm")
+        for name, lanes in wires.items():
+            lines.append(f"  wire {name}: " + ", ".join(f"{k} {v} B" for k, v in lanes.items()))
+        png = os.path.join(self.run_dir, "trajectory.png")
+        try:
+            self._plot(png)
+            lines.append(f"  trajectory: {png}")
+        except Exception as e:  # noqa: BLE001 - a plot must not hide the run's result
+            lines.append(f"  trajectory: not written ({e})")
+        with open(os.path.join(self.run_dir, "summary.json"), "w", encoding="utf-8") as f:
+            json.dump({"summary": s, "wires": wires}, f, indent=1)
+        return lines
+
+    def _plot(self, png: str) -> None:
+        from bench.experiment.plot import trajectory_png
+        from ground.pheromap import load_map
+
+        xy = np.array([(s[1], s[2]) for s in self.samples]).reshape(-1, 2)
+        world = self.panel.world
+        end = self.samples[-1][0] if self.samples else 0.0
+        people = [(p.name, np.array([p.position(float(v))
+                                     for v in np.linspace(0, end, 200)]))
+                  for p in world.people]
+        trajectory_png(png, title="PRA run: the robot's true trajectory",
+                       pmap=load_map(self.spec.map) if self.spec.map else None,
+                       segments=world.room.segments(), runs=[(self.spec.robot, xy)],
+                       path=self.spec.trail, goals=[self.spec.at], people=people)
