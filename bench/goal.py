@@ -220,6 +220,8 @@ class GoalWatcher:
         return sum(1 for a, b in zip([False, *flags], flags) if b and not a)
 
     def _timeout(self) -> None:
+        if self.reached_at is not None:
+            return  # arrived: the settle timer ends the run
         self.report(f"goal: not reached within {self.spec.timeout:g} s "
                     f"({self.distance():.0f} mm away)")
         self._done()

@@ -127,6 +127,11 @@ def parse_scenario(text: str, source: str) -> Scenario:
     if not isinstance(expect, dict):
         ck.err("expect", "expected a mapping of metric: {min|max: number} or value")
         expect = {}
+    for key, want in expect.items():
+        if isinstance(want, dict) and (not want or set(want) - set(METRIC_BOUNDS) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in want.values())):
+            ck.err(f"expect.{key}", f"expected {{min: number, max: number}} (either or both), "
+                                    f"got {want!r}")
     timeout = ck.number(data, "timeout", 120.0)
     band = ck.number(data, "band", 150.0)
     if ck.problems or world is None or kin is None:
@@ -162,7 +167,7 @@ def _world(raw: Any, source: str, lines: Mapping[str, int], ck: Checker) -> Worl
 
 def _kinematic(raw: Any, source: str, lines: Mapping[str, int], ck: Checker,
                world: World | None) -> KinConfig | None:
-    raw = dict(raw or {}) if isinstance(raw, dict) else raw
+    raw = dict(raw or {}) if raw is None or isinstance(raw, dict) else raw
     if isinstance(raw, dict) and "start" not in raw and world is not None and world.robots:
         # the odometry origin is where the robot starts in the world
         pose = next(iter(world.robots.values())).pose

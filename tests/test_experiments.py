@@ -1,0 +1,251 @@
+"""Scenario files and their runs on the virtual rig: the short thesis experiments end to end,
+every spec error with its line, expectations, the trail and the printed table."""
+
+from __future__ import annotations
+
+import json
+import textwrap
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from bench.experiment.run import find, main_scenario, names, run, table
+from bench.experiment.spec import (SpecError, check_expectations, load_scenario,
+                                   parse_scenario, trail_path)
+
+pytestmark = pytest.mark.timeout(90)
+
+PNG_SIGNATURE = bytes.fromhex("89 50 4E 47 0D 0A 1A 0A")
+
+BASE = """\
+world:
+  room: {width: 10000, height: 10000}
+  robots: {robot: {body: p3dx, pose: [0, 0, 0]}}
+kinematic: {mode: goal}
+goals: [[1000, 0]]
+"""
+
+
+def _problems(text: str, tmp_path: Path, name: str = "sc.yaml") -> list:
+    source = str(tmp_path / name)
+    with pytest.raises(SpecError) as info:
+        parse_scenario(textwrap.dedent(text), source)
+    return info.value.problems
+
+
+# --- the short scenarios, run ---------------------------------------------------------
+
+def test_the_short_scenarios_are_the_three_expected():
+    short = [n for n in names() if load_scenario(find(n)).short]
+    assert short == ["obstacle", "right_angle", "straight"]
+
+
+@pytest.mark.parametrize("name", ["straight", "right_angle", "obstacle"])
+def test_a_short_scenario_meets_its_expectations(name, tmp_path):
+    outcome = run(load_scenario(find(name)), out_dir=str(tmp_path))
+    m = outcome.metrics
+    assert outcome.failures == []
+    assert m["reached"] is True
+    assert m["contacts"] == 0
+    assert m["goals_reached"] == m["goals"] == 1
+    if name == "straight":
+        assert m["rms_xte_mm"] < 100
+    if name == "obstacle":
+        assert m["obstacles"] >= 1 and m["rebounds"] >= 1
+    assert outcome.png == str(tmp_path / f"{name}.png")
+    with open(outcome.png, "rb") as f:
+        assert f.read(8) == PNG_SIGNATURE
+    with open(outcome.json, encoding="utf-8") as f:
+        data = json.load(f)
+    assert data["scenario"] == name
+    assert data["metrics"]["reached"] is True
+    assert data["failures"] == []
+
+
+# --- spec errors ----------------------------------------------------------------------
+
+def test_a_valid_spec_parses(tmp_path):
+    sc = parse_scenario(BASE, str(tmp_path / "ok.yaml"))
+    assert sc.name == "ok" and sc.title == "ok"
+    assert sc.goals == [(1000.0, 0.0, 0)]
+    assert sc.kinematic.mode == "goal"
+    assert sc.kinematic.start == (0.0, 0.0, 0.0)  # from the world robot's pose
+    assert sc.timeout == 120.0 and sc.band == 150.0 and sc.short is False
+
+
+def test_an_unknown_key_is_reported_with_its_line(tmp_path):
+    (p,) = _problems(BASE + "colour: red\n", tmp_path)
+    assert (p.line, p.path) == (6, "colour")
+    assert "unknown key" in p.message
+    assert str(p).startswith(f"{tmp_path / 'sc.yaml'}:6: colour: unknown key")
+
+
+def test_missing_goals(tmp_path):
+    (p,) = _problems(BASE.replace("goals: [[1000, 0]]\n", ""), tmp_path)
+    assert p.path == "goals"
+    assert "expected a list" in p.message
+
+
+def test_a_bad_goal_is_reported_with_its_line(tmp_path):
+    text = BASE.replace("goals: [[1000, 0]]", "goals:\n  - [1000, 0]\n  - [1, true]")
+    (p,) = _problems(text, tmp_path)
+    assert (p.line, p.path) == (7, "goals[1]")
+    assert "[1, True]" in p.message
+
+
+def test_a_trail_polyline_of_one_point(tmp_path):
+    (p,) = _problems(BASE + 'trail: [{polyline: "1,2"}]\n', tmp_path)
+    assert (p.line, p.path) == (6, "trail[0]")
+    assert "at least two points" in p.message
+
+
+def test_a_trail_piece_of_an_unknown_kind(tmp_path):
+    (p,) = _problems(BASE + 'trail: [{spiral: "1,2"}]\n', tmp_path)
+    assert (p.line, p.path) == (6, "trail[0]")
+    assert "polyline|arc|s_curve" in p.message
+
+
+def test_trail_mode_needs_a_map(tmp_path):
+    (p,) = _problems(BASE.replace("mode: goal", "mode: trail"), tmp_path)
+    assert p.path == "map"
+    assert p.message == "trail mode needs a pheromone map"
+
+
+def test_a_world_error_carries_its_line(tmp_path):
+    (p,) = _problems(BASE.replace("pose: [0, 0, 0]", "pose: [0, 0, 400]"), tmp_path)
+    assert p.line == 3
+    assert p.path.startswith("world.robots.robot.pose")
+    assert p.source == str(tmp_path / "sc.yaml")
+
+
+def test_a_kinematic_error_carries_its_line(tmp_path):
+    (p,) = _problems(BASE.replace("mode: goal", "mode: fly"), tmp_path)
+    assert (p.line, p.path) == (4, "kinematic.mode")
+    assert "'fly'" in p.message
+
+
+def test_wiring_pointing_to_a_missing_file(tmp_path):
+    text = "wiring: missing.yaml\nkinematic: {mode: goal}\ngoals: [[1, 2]]\n"
+    problems = _problems(text, tmp_path)
+    assert len(problems) == 1
+    assert problems[0].source == str(tmp_path / "missing.yaml")
+    assert "cannot read" in problems[0].message
+
+
+def test_every_problem_at_once_sorted_by_line(tmp_path):
+    text = BASE.replace("mode: goal", "mode: fly") + "colour: red\ntimeout: -1\n"
+    problems = _problems(text, tmp_path)
+    assert [p.path for p in problems] == ["kinematic.mode", "colour", "timeout"]
+    assert [p.line for p in problems] == [4, 6, 7]
+
+
+def test_load_scenario_of_a_missing_file(tmp_path):
+    with pytest.raises(SpecError) as info:
+        load_scenario(tmp_path / "nope.yaml")
+    (p,) = info.value.problems
+    assert p.source == str(tmp_path / "nope.yaml")
+
+
+# --- expectations ---------------------------------------------------------------------
+
+def test_expectations_met():
+    assert check_expectations({"reached": True, "contacts": 0, "rms_xte_mm": {"max": 100},
+                               "obstacles": {"min": 1, "max": 3}},
+                              {"reached": True, "contacts": 0, "rms_xte_mm": 100.0,
+                               "obstacles": 1}) == []
+
+
+def test_an_unequal_value_fails():
+    assert check_expectations({"reached": True}, {"reached": False}) == [
+        "reached = False, expected True"]
+
+
+def test_bounds_fail_on_either_side():
+    assert check_expectations({"rms_xte_mm": {"max": 100}}, {"rms_xte_mm": 100.1}) == [
+        "rms_xte_mm = 100.1 outside {'max': 100}"]
+    assert check_expectations({"obstacles": {"min": 1}}, {"obstacles": 0}) == [
+        "obstacles = 0 outside {'min': 1}"]
+
+
+def test_a_missing_metric_fails():
+    (line,) = check_expectations({"clearance_mm": {"min": 50}}, {})
+    assert line == "clearance_mm: expected a number within {'min': 50}, got None"
+    (line,) = check_expectations({"reached": True}, {})
+    assert line == "reached = None, expected True"
+
+
+def test_a_bool_is_not_a_number_for_bounds():
+    (line,) = check_expectations({"contacts": {"max": 1}}, {"contacts": True})
+    assert line.startswith("contacts: expected a number")
+
+
+# --- the trail ------------------------------------------------------------------------
+
+def test_trail_path_joins_pieces_without_repeating_the_joint():
+    path = trail_path([{"polyline": "0,0 1000,0"}, {"polyline": "1000,0 1000,1000"}])
+    np.testing.assert_array_equal(path, [[0, 0], [1000, 0], [1000, 1000]])
+
+
+def test_trail_path_keeps_a_gap_between_pieces():
+    path = trail_path([{"polyline": "0,0 1000,0"}, {"polyline": "2000,0 3000,0"}])
+    np.testing.assert_array_equal(path, [[0, 0], [1000, 0], [2000, 0], [3000, 0]])
+
+
+def test_a_parsed_trail_is_the_joined_path(tmp_path):
+    text = BASE + 'trail: [{polyline: "0,0 500,0"}, {polyline: "500,0 500,500"}]\n'
+    sc = parse_scenario(text, str(tmp_path / "t.yaml"))
+    np.testing.assert_array_equal(sc.trail, [[0, 0], [500, 0], [500, 500]])
+
+
+# --- table and listing ----------------------------------------------------------------
+
+HEADER = ("scenario  reached  t goal s  dist mm  settle mm  rms xte  max xte  clear mm  "
+          "contacts  obstacles  x real")
+
+
+def test_table_header_row():
+    assert table([]) == [HEADER]
+
+
+def test_table_rows_show_dashes_for_missing_metrics():
+    o = SimpleNamespace(scenario=SimpleNamespace(name="s"),
+                        metrics={"reached": True, "contacts": 0, "rms_xte_mm": None})
+    head, row = table([o])  # type: ignore[list-item]
+    assert head.split() == HEADER.split()
+    assert row.split() == ["s", "True", "-", "-", "-", "-", "-", "-", "0", "-", "-"]
+    assert head.index("reached") == row.index("True")  # columns line up
+
+
+def test_list_prints_every_scenario(capsys):
+    assert main_scenario(None, "unused", list_only=True, check=False, short=False) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == names()
+    assert len(lines) == 8
+    straight = next(line for line in lines if line.startswith("straight "))
+    assert "short" in straight and "Fig 7.7" in straight
+
+
+# --- known defects --------------------------------------------------------------------
+
+@pytest.mark.parametrize("kinematic", ["", "kinematic:\n"])
+def test_the_odometry_origin_is_the_robot_s_pose_without_a_kinematic_section(kinematic,
+                                                                             tmp_path):
+    text = ("world:\n  room: {width: 10000, height: 10000}\n"
+            "  robots: {robot: {body: p3dx, pose: [-3000, 500, 90]}}\n"
+            "goals: [[1000, 0]]\nmap: m.txt\n" + kinematic)
+    sc = parse_scenario(text, str(tmp_path / "k.yaml"))
+    assert sc.kinematic.mode == "trail"
+    assert sc.kinematic.start == (-3000.0, 500.0, 90.0)  # as with 'kinematic: {}'
+
+
+def test_an_unknown_expectation_bound_is_a_spec_error(tmp_path):
+    (p,) = _problems(BASE + "expect:\n  rms_xte_mm: {mx: 100}\n", tmp_path)
+    assert (p.line, p.path) == (7, "expect.rms_xte_mm")
+
+
+def test_a_non_numeric_expectation_bound_is_a_spec_error(tmp_path):
+    (p,) = _problems(BASE + "expect:\n  contacts: {max: few}\n", tmp_path)
+    assert (p.line, p.path) == (7, "expect.contacts")
+

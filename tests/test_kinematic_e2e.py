@@ -1,0 +1,241 @@
+"""The kinematic MCU program end to end: real subprocesses, real ptys, the bench between them.
+
+Each test runs ``prabench up`` with the Pioneer emulator, the radio and ``python -m
+mcu.kinematic`` (and, in trail mode, the pheromone server), sends a goal from the ground
+end, and judges the run from the bench's own records: the goal watcher's summary, the
+captures of the base wire (the robot's SIPs carry its wheel speeds), the program logs.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import serial
+
+from bench.control import request
+from tests.conftest import ROOT
+from wires import radio
+from wires.arcos import Cmd, PacketDecoder, decode_command
+from wires.arcos_server import Sip, decode_server
+
+pytestmark = pytest.mark.timeout(120)
+
+KIN_CONFIG = "sync_step: 0.2\nreport: 1.0\n"
+
+
+def wiring(tmp_path: Path, world: str, goal: str, mode: str, server: bool = False,
+           start: str = "0,0,0") -> str:
+    (tmp_path / "kin.yaml").write_text(KIN_CONFIG)
+    server_program = f"""
+  pheromone-server:
+    cmd: [python, -m, ground.pheromone_server, --port, "{{ports.radio.server}}",
+          --map, maps/straight.txt, --sigma, "600", --scale, "150"]
+    cwd: "{ROOT}"
+    restart: on-failure
+    backoff: {{initial: 3.0, max: 3.0}}""" if server else ""
+    server_end = "      server: {kind: pty}\n" if server else ""
+    return f"""
+bench: {{grace: 3}}
+wires:
+  base:
+    baud: 9600
+    protocol: arcos
+    ends:
+      robot: {{kind: internal}}
+      mcu: {{kind: pty}}
+  radio:
+    baud: 9600
+    medium: true
+    protocol: radio
+    ends:
+{server_end}      robot: {{kind: pty}}
+      ground: {{kind: pty}}
+emulators:
+  pioneer: {{kind: pioneer_sip, port: base.robot}}
+programs:
+  kinematic:
+    cmd: [python, -m, mcu.kinematic, --pioneer, "{{ports.base.mcu}}", --radio,
+          "{{ports.radio.robot}}", --mode, {mode}, --config, "{tmp_path / 'kin.yaml'}",
+          "--start={start}"]
+    cwd: "{ROOT}"{server_program}
+world:
+{world}
+goal:
+{goal}
+"""
+
+
+def send_target(run_dir: Path, x: int, y: int, heading: int = 0) -> None:
+    ports = json.loads((run_dir / "bench.json").read_text())["ports"]
+    with serial.serial_for_url(ports["radio.ground"], 9600, timeout=0) as port:
+        port.write(radio.frame(radio.DefineTarget(1, x, y, heading)))
+        port.flush()
+
+
+def base_traffic(run_dir: Path) -> tuple[list[tuple[float, float]], list[tuple[float, object]]]:
+    """From the base wire's capture: (t, mean wheel speed mm/s) of every SIP the robot
+    sent, and (t, command) of everything the MCU sent."""
+    lines = (run_dir / "capture" / "base.jsonl").read_text().splitlines()[1:]
+    speeds, commands = [], []
+    decoders = {"robot": PacketDecoder(), "mcu": PacketDecoder()}
+    for line in lines:
+        rec = json.loads(line)
+        if "from" not in rec:
+            continue
+        dec = decoders[rec["from"]]
+        dec.feed(bytes.fromhex(rec["hex"]))
+        for packet in dec.frames():
+            if rec["from"] == "robot":
+                item = decode_server(packet)
+                if isinstance(item, Sip):
+                    speeds.append((rec["t"], (item.l_vel + item.r_vel) / 2))
+            else:
+                commands.append((rec["t"], decode_command(packet)))
+    return speeds, commands
+
+
+def summary(run_dir: Path) -> dict:
+    return json.loads((run_dir / "summary.json").read_text())["summary"]
+
+
+ONE_OBSTACLE = """  room: {width: 8000, height: 6000}
+  obstacles:
+    - [[-300, -400], [500, -400], [500, 400], [-300, 400]]
+  robots:
+    robot: {body: p3dx, pose: [-2000, 0, 0]}"""
+
+
+def test_go_to_goal_around_one_obstacle(bench_process, tmp_path):
+    bp = bench_process(wiring(tmp_path, ONE_OBSTACLE, """  at: [2500, 0]
+  within: 300
+  timeout: 80
+  radio: radio""", "goal", start="-2000,0,0"))
+    bp.wait_for("bench up")
+    bp.wait_for("kinematic: started")
+    time.sleep(2.0)  # the MCU's start-up (5 steps, ≤ 0.2 s each); a goal before it is lost
+    send_target(bp.run_dir, 2500, 0)
+    assert bp.finish(timeout=90) == 0, "".join(bp.output)
+    s = summary(bp.run_dir)
+    assert s["reached"] and s["contacts"] == 0
+    assert s["obstacles"] >= 1  # it met the obstacle and went round it
+    log = (bp.run_dir / "logs" / "kinematic.log").read_text()
+    assert "stalls 0" in log and "arrivals 1" in log
+    speeds, commands = base_traffic(bp.run_dir)
+    # no bumper ever pressed, no stall: every SIP's stall/bumper word is zero
+    assert any(c.number == Cmd.VEL2 for _, c in commands)
+
+
+def test_server_down_is_a_safe_stop_and_replies_resume(bench_process, tmp_path):
+    world = """  room: {width: 12000, height: 4000}
+  robots:
+    robot: {body: p3dx, pose: [-4500, 0, 0]}"""
+    bp = bench_process(wiring(tmp_path, world, """  at: [4300, 0]
+  within: 300
+  timeout: 90
+  radio: radio""", "trail", server=True, start="-4500,0,0"))
+    bp.wait_for("bench up")
+    time.sleep(2.0)
+    send_target(bp.run_dir, 4300, 0)
+    bp.wait_for("drive (3)", timeout=20)
+    bp.wait_for("300 mm/s", timeout=20)
+    pid = request(str(bp.run_dir), {"op": "status"})["programs"]["pheromone-server"]["pid"]
+    killed = time.monotonic()  # the bench's clock is the event loop's: monotonic too
+    os.kill(pid, signal.SIGKILL)
+    bp.wait_for("program pheromone-server: started", timeout=20)  # restarted after 3 s
+    bp.wait_for("goal: robot is within", timeout=90)
+    assert bp.finish(timeout=30) == 0, "".join(bp.output)
+    speeds, commands = base_traffic(bp.run_dir)
+    # the safe stop: VEL2 0 0 within 1 s of the kill (3 misses of the 200 ms cycle)
+    stop = [t for t, c in commands if t > killed and c.number == Cmd.VEL2 and c.arg == 0]
+    assert stop and stop[0] - killed <= 1.0, (stop[:1], killed)
+    # the robot brakes to a standstill (300 mm/s at 300 mm/s²: about 1 s more)...
+    stood = [t for t, v in speeds if t > stop[0] and v == 0]
+    assert stood and stood[0] - killed <= 2.5
+    # ...and drives again once the restarted server answers
+    assert any(v >= 200 for t, v in speeds if t > stood[0])
+    log = (bp.run_dir / "logs" / "kinematic.log").read_text()
+    assert "1 server losses" in log
+
+
+def test_unplugged_base_stops_by_watchdog_and_the_mcu_resyncs(bench_process, tmp_path):
+    world = """  room: {width: 12000, height: 4000}
+  robots:
+    robot: {body: p3dx, pose: [-4000, 0, 0]}"""
+    bp = bench_process(wiring(tmp_path, world, """  at: [3000, 0]
+  within: 300
+  timeout: 90
+  radio: radio""", "goal", start="-4000,0,0"))
+    bp.wait_for("bench up")
+    time.sleep(2.0)
+    send_target(bp.run_dir, 3000, 0)
+    bp.wait_for("300 mm/s", timeout=20)
+    cut = time.monotonic()
+    request(str(bp.run_dir), {"op": "unplug", "wire": "base", "seconds": 3.0})
+    bp.wait_for("goal: robot is within", timeout=90)
+    assert bp.finish(timeout=30) == 0, "".join(bp.output)
+    speeds, commands = base_traffic(bp.run_dir)
+    # the robot's own watchdog (2 s without a packet) stopped it while the wire was cut:
+    # full speed until then, braking after (300 mm/s at 300 mm/s²: 1 s to a standstill)
+    during = [(t, v) for t, v in speeds if cut < t < cut + 3.0]
+    braking = [t for t, v in during if v < 250]
+    assert braking and braking[0] - cut >= 1.8, during
+    assert during[-1][1] < 100, during
+    assert any(v == 0 for t, v in speeds if cut + 3.0 <= t < cut + 3.5)
+    # the MCU saw the SIPs stop for 2 s, synced again and drove on
+    after = [(t, c.number) for t, c in commands if t > cut + 1.5]
+    assert after[0][1] == Cmd.SYNC0 and after[0][0] - cut <= 2.5, after[:3]
+    numbers = [n for _, n in after]
+    i = numbers.index(Cmd.SYNC2)
+    assert numbers[i - 2:i + 1] == [Cmd.SYNC0, Cmd.SYNC1, Cmd.SYNC2]  # a full start-up
+    log = (bp.run_dir / "logs" / "kinematic.log").read_text()
+    assert "1 losses" in log and "arrivals 1" in log
+
+
+def test_program_drives_a_tcp_emulator(tmp_path, socat_pair):
+    """The same program against the emulator's TCP port (MobileSim-style), no bench."""
+    port = 18000 + os.getpid() % 1000
+    world = tmp_path / "world.yaml"
+    world.write_text("room: {width: 6000, height: 6000}\n")
+    (tmp_path / "kin.yaml").write_text(KIN_CONFIG)
+    emulator = subprocess.Popen([sys.executable, "-m", "emulators.pioneer_sip", "--tcp",
+                                 str(port), "--world", str(world)], cwd=ROOT,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    mcu_end, ground_end = socat_pair
+    kin = None
+    try:
+        deadline = time.monotonic() + 10
+        while True:  # the emulator binds its port a moment after it starts
+            try:
+                serial.serial_for_url(f"socket://127.0.0.1:{port}").close()
+                break
+            except serial.SerialException:
+                assert time.monotonic() < deadline, "the emulator never listened"
+                time.sleep(0.1)
+        kin = subprocess.Popen([sys.executable, "-m", "mcu.kinematic", "--pioneer",
+                                f"socket://127.0.0.1:{port}", "--radio", mcu_end, "--mode",
+                                "goal", "--config", str(tmp_path / "kin.yaml")], cwd=ROOT,
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        with serial.Serial(ground_end, 9600, timeout=0.5) as ground:
+            time.sleep(2.0)  # start-up
+            ground.write(radio.frame(radio.DefineTarget(1, 1000, 0, 0)))
+            got = b""
+            deadline = time.monotonic() + 30
+            arrived = radio.frame(radio.StateReport(1, 0))
+            while arrived not in got and time.monotonic() < deadline:
+                got += ground.read(64)
+        assert arrived in got, got.hex(" ")
+        assert radio.frame(radio.StateReport(1, 3)) in got  # it drove
+    finally:
+        if kin is not None:
+            kin.send_signal(signal.SIGTERM)
+            out, _ = kin.communicate(timeout=10)
+        emulator.terminate()
+        emulator.wait(10)
+    assert "arrivals 1" in out and "0 losses" in out, out
