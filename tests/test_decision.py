@@ -23,7 +23,7 @@ from mcu.decision import (
     target_frames,
 )
 from mcu.io_map import MapError, Point, default_map, load_map, parse_map
-from mcu.rdpl.compiler import compile_program
+from mcu.rdpl.compiler import CompileError, compile_program
 from mcu.rdpl.vm import MoveCommand
 from tests.conftest import ROOT
 from wires import dle, radio
@@ -430,3 +430,13 @@ def test_with_a_person_moving_in_the_watched_room_no_target_is_sent(bench_proces
     replies = [int(c["hex"][6:8], 16) for c in capture(bp.run_dir, "bus")
                if c.get("from") == "io" and c["hex"].startswith("010202")]
     assert any(r & 2 for r in replies) and any(r & 1 for r in replies)
+
+
+def test_program_from_source_is_compiled_at_start(tmp_path):
+    from mcu.decision import load_program
+    assert load_program(str(ROOT / "mcu/rdpl/examples/doorbell.src")) == DOORBELL
+    bad = tmp_path / "bad.src"
+    bad.write_text("        OR      Y1,I1\n        NOPE    Y2\n")
+    with pytest.raises(CompileError) as e:
+        load_program(str(bad))
+    assert f"{bad}:2:9: error: unknown mnemonic 'NOPE'" in str(e.value)
