@@ -21,9 +21,9 @@ from bench.runner import read_state, run_bench
 from bench.scenario import ScenarioError, check_bindings, parse_scenario
 from bench.sniff import capture_path, follow_lines, render
 from bench.wiring import WiringError, load_wiring
-from ground.map_editor import ranged_int
 from emulators.registry import KINDS as EMULATOR_KINDS
 from emulators.world import WorldError
+from ground.map_editor import ranged_int
 from mcu.kin.config import ConfigError
 from wires.registry import PROTOCOLS
 

@@ -28,7 +28,7 @@ import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from bench.errors import Problem, ProblemsError
-from bench.files import UnreadableFile, read_text
+from bench.files import load_file
 from emulators import physics
 from emulators.physics import OdometryModel, Pose
 from emulators.robots import BODIES, RobotBody
@@ -652,9 +652,4 @@ def parse_world(text: str, source: str = "world.yaml") -> World:
 
 def load_world_file(path: str | os.PathLike) -> World:
     """Read and validate the UTF-8 YAML world file at ``path``. Raises WorldError."""
-    source = os.fsdecode(path)
-    try:
-        text = read_text(path)
-    except UnreadableFile as e:
-        raise WorldError([WorldProblem(source, e.line, "(document)", e.message)]) from None
-    return parse_world(text, source)
+    return load_file(path, parse_world, WorldError)

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from bench.errors import Problem, ProblemsError
-from bench.files import UnreadableFile, read_text
+from bench.files import load_file
 from emulators.world import World, WorldError, read_yaml
 from ground import map_editor, trails
 from ground.pheromap import CELL_MM
@@ -219,12 +219,7 @@ def parse_trail(raw: Any, ck: Checker) -> np.ndarray | None:
 
 
 def load_scenario(path: str | os.PathLike) -> Scenario:
-    source = os.fsdecode(path)
-    try:
-        text = read_text(path)
-    except UnreadableFile as e:
-        raise SpecError([Problem(source, e.line, "(document)", e.message)]) from None
-    return parse_scenario(text, source)
+    return load_file(path, parse_scenario, SpecError)
 
 
 def check_expectations(expect: Mapping[str, Any], metrics: Mapping[str, Any]) -> list[str]:

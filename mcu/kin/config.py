@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 from bench.errors import Problem, ProblemsError
-from bench.files import UnreadableFile, read_text
+from bench.files import load_file
 from emulators.world import read_yaml
 from mcu.kin.fuzzy import FuzzyParams
 from mcu.kin.rebound import DEFAULT_K, DEFAULT_SPTAB, bubble_limits
@@ -187,9 +187,4 @@ def parse_config(text: str, source: str = "kin.yaml") -> KinConfig:
 
 
 def load_config(path: str | os.PathLike) -> KinConfig:
-    source = os.fsdecode(path)
-    try:
-        text = read_text(path)
-    except UnreadableFile as e:
-        raise ConfigError([Problem(source, e.line, "(document)", e.message)]) from None
-    return parse_config(text, source)
+    return load_file(path, parse_config, ConfigError)
