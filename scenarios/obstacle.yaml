@@ -11,6 +11,8 @@ kinematic: {mode: goal, sync_step: 0.2}
 goals: [[3000, 0, 0]]
 timeout: 60
 short: true
+# Margins: no contact and no stall is the thesis's criterion (a missed obstacle); 50 mm of
+# clearance (the run gives ~160) keeps a sonar-noise change from passing silently.
 expect:
   reached: true
   contacts: 0
