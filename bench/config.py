@@ -81,6 +81,7 @@ class EmulatorSpec:
     end: str
     options: Mapping[str, Any] = field(default_factory=dict)
     line: int = 0
+    lines: Mapping[str, str] = field(default_factory=dict)  # role -> further internal end
 
 
 @dataclass(frozen=True, slots=True)

@@ -75,10 +75,13 @@ class Panel:
                 cls = device_class(emu.kind)
                 device = cls(emu.options, self.world,
                              device_seed(self.wiring.bench.seed, emu.name))
+                device.check_lines(emu.lines)
             except (KeyError, ValueError, TypeError) as e:
                 raise BenchError(f"{self.wiring.source}:{emu.line}: emulators.{emu.name}: "
                                  f"{e.args[0] if e.args else e}") from e
             self.devices[f"{emu.wire}.{emu.end}"] = device
+            for role, ref in emu.lines.items():
+                self.devices[ref] = device.side(role)
         timeline = self._timeline()
         ticking = [d for d in self.devices.values() if hasattr(d, "tick")]
         sensors = getattr(self.world, "sensors", ())

@@ -11,6 +11,7 @@ robot time runs in a few seconds of CPU, and the same inputs give the same traje
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -23,8 +24,10 @@ from emulators.world import World
 from ground.pheromone_server import PheromoneService
 from mcu.kin.config import KinConfig
 from mcu.kin.core import KinematicCore
+from mcu.localization import BeaconMap
 from wires import radio
 from wires.dle import DleDecoder
+from wires.dtmf import RX_BAUD, STROBE_BAUD
 
 BITS_PER_BYTE = 10  # 8N1
 
@@ -62,6 +65,10 @@ class Sample:
     th: float
     state: int
     contact: bool
+    est_x: float = math.nan   # the pose the MCU navigates by (odometry or fused)
+    est_y: float = math.nan
+    odo_x: float = math.nan   # odometry alone, on the map
+    odo_y: float = math.nan
 
 
 @dataclass
@@ -78,6 +85,10 @@ class Rig:
     sample_every: float = 0.1
     pioneer_options: dict = field(default_factory=dict)
     seed: int = 1
+    beacon_map: BeaconMap | None = None  # with the world's beacons: base station, receiver
+    base_options: dict = field(default_factory=dict)
+    receiver_options: dict = field(default_factory=dict)
+    poll_every: float | None = None  # s between ground Echo frames (strobe triggers)
 
     def __post_init__(self) -> None:
         self.clock = VirtualClock()
@@ -89,10 +100,16 @@ class Rig:
         self._server_rx = DleDecoder()
         self._ground_rx = DleDecoder()
         c = self.clock
-        self.core = KinematicCore(self.config, self._to_pioneer, self._to_radio)
+        self.core = KinematicCore(self.config, self._to_pioneer, self._to_radio,
+                                  self.beacon_map)
         self.down = Pipe(c, self.baud, lambda d: self.core.pioneer_bytes(d, c.now()))
         self.up = Pipe(c, self.baud, self.device.receive)
-        self.radio_down = Pipe(c, self.radio_baud, lambda d: self.core.radio_bytes(d, c.now()))
+        self.radio_down = Pipe(c, self.radio_baud, self._robot_hears)
+        self.base = self.board = None
+        if self.beacon_map is not None:
+            self._add_beacons()
+        if self.poll_every:
+            c.call_at(self.poll_every, self._poll)
         self.radio_up = Pipe(c, self.radio_baud, self._on_air)
         self.device.attach(self.down, c)  # type: ignore[arg-type]
         self.sim = Simulation(self.world, c, self.world.dt)  # type: ignore[arg-type]
@@ -100,6 +117,33 @@ class Rig:
         self.sim.start()
         c.call_at(0.0, self._tick)
         c.call_at(0.0, self._sample)
+
+    def _add_beacons(self) -> None:
+        """Base station, strobe bus, beacons and receiver board (emulators.dtmf_beacons),
+        the base station and the board listening to what the robot's radio receives."""
+        from emulators.dtmf_beacons import BaseStation, BeaconBus, ReceiverBoard
+        c = self.clock
+        rid = self.config.rid
+        self.base = BaseStation({"rid": rid, **self.base_options}, self.world, self.seed)
+        self.bus = BeaconBus({}, self.world, self.seed)
+        self.board = ReceiverBoard({"robot": self.robot, "rid": rid, **self.receiver_options},
+                                   self.world, self.seed)
+        strobe_down = Pipe(c, STROBE_BAUD, self.bus.receive)
+        strobe_up = Pipe(c, STROBE_BAUD, lambda d: self.base.receive_side("strobe", d))
+        self.base.attach(Pipe(c, self.radio_baud, lambda d: None), c)  # listens only
+        self.base.attach_side("strobe", strobe_down, c)
+        self.bus.attach(strobe_up, c)
+        self.board.attach(Pipe(c, RX_BAUD, lambda d: self.core.beacon_bytes(d, c.now())), c)
+
+    def _robot_hears(self, data: bytes) -> None:
+        self.core.radio_bytes(data, self.clock.now())
+        if self.base is not None:
+            self.base.receive(data)
+            self.board.receive_side("radio", data)
+
+    def _poll(self) -> None:
+        self.send_ground(radio.Echo(self.config.rid, b""))
+        self.clock.call_later(self.poll_every, self._poll)
 
     # --- wiring ---
     def _to_pioneer(self, data: bytes) -> None:
@@ -133,9 +177,10 @@ class Rig:
         self.clock.call_later(self.config.tick, self._tick)
 
     def _sample(self) -> None:
-        s = self.truth
+        s, est, odo = self.truth, self.core.pose, self.core.odometry_pose
         self.samples.append(Sample(self.clock.now(), s.pose.x, s.pose.y, s.pose.th,
-                                   self.core.nav.state, bool(s.contact)))
+                                   self.core.nav.state, bool(s.contact), est.x, est.y,
+                                   odo.x, odo.y))
         self.clock.call_later(self.sample_every, self._sample)
 
     @property

@@ -421,6 +421,7 @@ EMULATOR_FIELDS = {
     "kind": _Field(_known("emulator_kinds", "emulator kind"), doc="emulator type"),
     "port": _Field(_text, doc="the internal end it drives, as wire.end"),
     "options": _Field(_data_map, {}, "handed to the emulator as is"),
+    "lines": _Field(_data_map, {}, "role -> wire.end: the device's further internal ends"),
 }
 BACKOFF_FIELDS = {
     "initial": _Field(_number(0, lo_open=True), _dflt(ProgramSpec, "backoff_initial"), "s"),
@@ -499,9 +500,8 @@ def _build_emulators(ctx: _Ctx, gots: Mapping[str, _Got],
                      wires: Mapping[str, WireSpec]) -> dict[str, EmulatorSpec]:
     out: dict[str, EmulatorSpec] = {}
     users: dict[str, tuple[str, int]] = {}  # end ref -> (emulator, line)
-    for name, g in gots.items():
-        path, ref, node = f"emulators.{name}.port", g["port"], g.nodes.get("port")
-        m = _PORT_REF_RE.fullmatch(ref or "")
+    def claim(ref: Any, node: Any, path: str, name: str, line: int) -> re.Match | None:
+        m = _PORT_REF_RE.fullmatch(ref) if isinstance(ref, str) else None
         if ref is not None and m is None:
             ctx.err(node, path, f"expected 'wire.end', got {ref!r}")
         end = _find_end(ctx, node, path, wires, m[1], m[2]) if m else None
@@ -512,9 +512,17 @@ def _build_emulators(ctx: _Ctx, gots: Mapping[str, _Got],
             ctx.err(node, path, f"end {ref} already has emulator {users[ref][0]!r} "
                                 f"(line {users[ref][1]})")
         elif end:
-            users[ref] = (name, g.line)
+            users[ref] = (name, line)
+        return m
+
+    for name, g in gots.items():
+        m = claim(g["port"], g.nodes.get("port"), f"emulators.{name}.port", name, g.line)
+        lines = g["lines"] if isinstance(g["lines"], dict) else {}
+        for role, ref in lines.items():
+            claim(ref, g.nodes.get("lines"), f"emulators.{name}.lines.{role}", name, g.line)
         out[name] = EmulatorSpec(name, g["kind"] or "", m[1] if m else "", m[2] if m else "",
-                                 g["options"], g.line)
+                                 g["options"], g.line,
+                                 {str(k): str(v) for k, v in lines.items()})
     for e in (e for w in wires.values() for e in w.ends):
         if e.kind == "internal" and e.ref not in users:
             ctx.err(e.line, f"wires.{e.wire}.ends.{e.name}",

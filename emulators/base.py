@@ -55,3 +55,52 @@ class Device(ABC):
     @abstractmethod
     def receive(self, data: bytes) -> None:
         """Bytes that arrived on the device's line."""
+
+    # --- devices with more than one line (a base station on a radio and an RS-485 bus) ---
+    #: Roles of the further lines the device can have (a wiring's ``lines: {role: wire.end}``)
+    LINES: tuple[str, ...] = ()
+    #: The roles it cannot work without
+    REQUIRED_LINES: tuple[str, ...] = ()
+
+    def check_lines(self, roles: Any) -> None:
+        """ValueError unless ``roles`` (of the wiring's ``lines:``) suit this device."""
+        unknown = sorted(set(roles) - set(self.LINES))
+        if unknown:
+            raise ValueError(f"{type(self).__name__}: unknown line(s) {', '.join(unknown)} "
+                             f"(expected: {', '.join(self.LINES) or 'none'})")
+        missing = [r for r in self.REQUIRED_LINES if r not in roles]
+        if missing:
+            raise ValueError(f"{type(self).__name__}: needs lines: {{{missing[0]}: wire.end}}")
+
+    def side(self, role: str) -> DeviceSide:
+        return DeviceSide(self, role)
+
+    def attach_side(self, role: str, port: Port, clock: LoopClock) -> None:
+        raise NotImplementedError(f"{type(self).__name__} has no {role!r} line")
+
+    def receive_side(self, role: str, data: bytes) -> None:
+        raise NotImplementedError(f"{type(self).__name__} has no {role!r} line")
+
+    def detach_side(self, role: str) -> None:
+        """The bench is shutting down the ``role`` line."""
+
+
+class DeviceSide:
+    """A device's further line, as the bench sees it: an object with the device contract
+    (``attach``/``receive``/``detach``) that hands everything to its owner with the role."""
+
+    def __init__(self, owner: Device, role: str) -> None:
+        self.owner, self.role = owner, role
+
+    def attach(self, port: Port, clock: LoopClock) -> None:
+        self.owner.attach_side(self.role, port, clock)
+
+    def receive(self, data: bytes) -> None:
+        self.owner.receive_side(self.role, data)
+
+    def detach(self) -> None:
+        self.owner.detach_side(self.role)
+
+    @property
+    def stats(self) -> dict:
+        return getattr(self.owner, "stats", {})

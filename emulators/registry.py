@@ -11,6 +11,9 @@ import importlib
 from emulators.base import Device
 
 KINDS: dict[str, str] = {
+    "dtmf_base": "emulators.dtmf_beacons:BaseStation",
+    "dtmf_beacons": "emulators.dtmf_beacons:BeaconBus",
+    "dtmf_receiver": "emulators.dtmf_beacons:ReceiverBoard",
     "echo": "emulators.echo:EchoDevice",
     "modbus_io": "emulators.modbus_io:ModbusIoDevice",
     "pioneer_sip": "emulators.pioneer_sip:PioneerDevice",

@@ -178,6 +178,7 @@ class World:
         self.t = 0.0
         # Extension points, filled by later components; the world itself never reads them.
         self.beacons: dict[str, Any] = {}  # ultrasonic DTMF beacons (thesis §3.5.1)
+        self.ultrasound: list[Any] = []  # receivers that hear beacon bursts (dtmf_beacons)
         self.tags: dict[str, Any] = {}  # floor RFID tags (thesis §3.5.2)
         self.signals: dict[str, Any] = {}  # named values shared between emulators
         self.sensors: tuple[Any, ...] = ()  # what drives signals (emulators.sensors)
@@ -278,7 +279,7 @@ class WorldError(ProblemsError):
 
 # --- Loader: plain data -> World ---------------------------------------------------------
 
-TOP_KEYS = ("room", "walls", "obstacles", "people", "robots", "step", "sensors")
+TOP_KEYS = ("room", "walls", "obstacles", "people", "robots", "step", "sensors", "beacons")
 ROOM_KEYS = ("width", "height")
 PERSON_KEYS = ("name", "waypoints", "speed", "radius", "loop")
 ROBOT_KEYS = ("body", "pose", "odometry")
@@ -558,9 +559,12 @@ def _load(data: Any, ck: _Checker) -> World:
         dt = _number(ck, got.get("step", DEFAULT_STEP), ck.path("step"), 0, 1, lo_open=True)
         from emulators.sensors import check_sensors  # it builds on this module
         sensors = check_sensors(ck, got.get("sensors"))
+        from emulators.beacon_world import check_beacons  # it builds on this module
+        beacons = check_beacons(ck, got.get("beacons"))
         _check_placement(ck, room, robots)
         world = World(room, people, DEFAULT_STEP if dt is _BAD else dt)
         world.sensors = tuple(sensors)
+        world.beacons = {b.name: b for b in beacons}
         for r in robots:
             world.add_robot(r.name, r.body, r.pose, r.odometry)
     if ck.problems or world is None:

@@ -1,11 +1,13 @@
 """The kinematic / navigation MCU as a program (thesis Annex C; docs/kinematic.md).
 
     python -m mcu.kinematic --pioneer PORT|URL --radio PORT|URL [--rid 1]
-        [--config kin.yaml] [--mode trail|goal] [--start X,Y,TH] [--baud 9600]
-        [--radio-baud 9600] [-v]
+        [--config kin.yaml] [--mode trail|goal] [--start=X,Y,TH] [--baud 9600]
+        [--radio-baud 9600] [--beacons PORT|URL --beacon-map FILE] [-v]
 
 ``--pioneer`` is the robot base's serial line (a bench pty, ``socket://127.0.0.1:8101`` for a
-TCP emulator, or ``/dev/ttyS0`` on a real robot); ``--radio`` the radio modem. The work is
+TCP emulator, or ``/dev/ttyS0`` on a real robot); ``--radio`` the radio modem;
+``--beacons`` the ultrasonic receiver board (``docs/beacons.md``), whose fixes the MCU fuses
+with odometry when ``localization: beacons``. The work is
 done by :class:`mcu.kin.core.KinematicCore`; this module is its I/O: it reads what each port
 has, runs one pass of the core every ``tick`` (10 ms), writes what the core sends, and
 reopens a port that fails (a USB adapter pulled out) once a second. A progress line every
@@ -27,6 +29,8 @@ from bench.clock import MonotonicClock
 from bench.stop import StopFlag
 from mcu.kin.config import MODES, ConfigError, KinConfig, load_config
 from mcu.kin.core import KinematicCore
+from mcu.localization import BeaconMapError, load_beacon_map
+from wires.dtmf import RX_BAUD
 
 log = logging.getLogger("kinematic")
 
@@ -104,8 +108,9 @@ def progress(core: KinematicCore, stats: LoopStats, t: float) -> str:
     return (f"t={t:7.1f}s {s['state']:<13} link {s['link']:<7} pose ({s['x']}, {s['y']}, "
             f"{s['heading']}°) v={s['v']} mm/s {reading}"
             f"{' SERVER LOST' if s['server_lost'] else ''}; obstacles {s['obstacles']}, "
-            f"arrivals {s['arrivals']}; loop max {stats.period_max * 1e3:.1f} ms, busy max "
-            f"{stats.busy_max * 1e3:.2f} ms (budget {CYCLE_BUDGET * 1e3:.0f} ms)")
+            f"arrivals {s['arrivals']}, fixes {s['fixes']}; loop max "
+            f"{stats.period_max * 1e3:.1f} ms, busy max {stats.busy_max * 1e3:.2f} ms "
+            f"(budget {CYCLE_BUDGET * 1e3:.0f} ms)")
 
 
 def summary(core: KinematicCore, stats: LoopStats) -> str:
@@ -118,14 +123,16 @@ def summary(core: KinematicCore, stats: LoopStats) -> str:
             f"{n.arrivals}, obstacles {n.obstacles}, rebounds {n.rebounds}, stalls {n.stalls}")
 
 
-def run(core: KinematicCore, lines: tuple[Line, Line], clock: MonotonicClock,
+def run(core: KinematicCore, lines: tuple[Line, Line, Line | None], clock: MonotonicClock,
         stop: StopFlag, tick: float, report: float) -> LoopStats:
-    pioneer, radio_line = lines
+    pioneer, radio_line, beacons = lines
     stats = LoopStats()
     t0 = last = clock.now()
     next_report = t0 + report
-    feeds: tuple[tuple[Line, Callable[[bytes, float], None]], ...] = (
-        (pioneer, core.pioneer_bytes), (radio_line, core.radio_bytes))
+    feeds: list[tuple[Line, Callable[[bytes, float], None]]] = [
+        (pioneer, core.pioneer_bytes), (radio_line, core.radio_bytes)]
+    if beacons is not None:
+        feeds.append((beacons, core.beacon_bytes))
     while not stop.requested:
         start = clock.now()
         gap = start - last
@@ -161,6 +168,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--start", help="map pose of the odometry origin: X,Y,TH (mm, mm, deg)")
     p.add_argument("--baud", type=int, default=9600, help="Pioneer line baud (default 9600)")
     p.add_argument("--radio-baud", type=int, default=9600)
+    p.add_argument("--beacons", help="ultrasonic receiver board: path or URL (9600 baud)")
+    p.add_argument("--beacon-map", help="beacon map file (docs/localization.md)")
     p.add_argument("-v", "--verbose", action="store_true")
     return p.parse_args(argv)
 
@@ -175,6 +184,8 @@ def configure(args: argparse.Namespace) -> KinConfig:
         changes["rid"] = args.rid
     if args.mode is not None:
         changes["mode"] = args.mode
+    if args.beacon_map is not None:
+        changes["beacon_map"] = args.beacon_map
     if args.start is not None:
         try:
             x, y, th = (float(v) for v in args.start.split(","))
@@ -199,21 +210,30 @@ def main(argv: list[str] | None = None) -> int:
         log.error("%s", e)
         return 1
     try:
+        beacon_map = load_beacon_map(config.beacon_map) if config.beacon_map else None
+    except BeaconMapError as e:
+        for problem in e.problems:
+            log.error("%s", problem)
+        return 1
+    try:
         pioneer = Line(args.pioneer, args.baud, clock)
         radio_line = Line(args.radio, args.radio_baud, clock)
+        beacons = Line(args.beacons, RX_BAUD, clock) if args.beacons else None
     except (OSError, serial.SerialException) as e:
         log.error("%s", e)
         return 1
-    core = KinematicCore(config, pioneer.write, radio_line.write)
+    core = KinematicCore(config, pioneer.write, radio_line.write, beacon_map)
     stop = StopFlag().install()
     log.info("running: pioneer %s, radio %s, rid %d, mode %s, start %s, dt %g s",
              args.pioneer, args.radio, config.rid, config.mode,
              ",".join(f"{v:g}" for v in config.start), config.dt)
     try:
-        stats = run(core, (pioneer, radio_line), clock, stop, config.tick, config.report)
+        stats = run(core, (pioneer, radio_line, beacons), clock, stop, config.tick,
+                    config.report)
     finally:
-        pioneer.close()
-        radio_line.close()
+        for line in (pioneer, radio_line, beacons):
+            if line is not None:
+                line.close()
     log.info("%s", summary(core, stats))
     return 0
 

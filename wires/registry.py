@@ -10,7 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from wires import arcos, dle, modbus_rtu, radio, raw
+from wires import arcos, dle, dtmf, modbus_rtu, radio, raw
 from wires.base import Decoder
 
 
@@ -49,6 +49,18 @@ PROTOCOLS: dict[str, ProtocolInfo] = {
         description="MODBUS RTU: CRC-16 frames found by the function code's length table",
         decoder=modbus_rtu.RtuDecoder,
         annotate=modbus_rtu.annotate,
+    ),
+    "strobe": ProtocolInfo(
+        name="strobe",
+        description="DTMF beacon strobe line: A5 (request) / 5A (reply) frames with CRC-8/MAXIM",
+        decoder=dtmf.StrobeDecoder,
+        annotate=dtmf.annotate,
+    ),
+    "dtmf": ProtocolInfo(
+        name="dtmf",
+        description="DTMF receiver board: 11-byte D7 detection frames (MT8870 code, ITD, dt)",
+        decoder=dtmf.DetectionDecoder,
+        annotate=dtmf.annotate,
     ),
 }
 

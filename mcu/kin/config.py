@@ -19,6 +19,7 @@ from mcu.kin.fuzzy import FuzzyParams
 from mcu.kin.rebound import DEFAULT_K, DEFAULT_SPTAB, bubble_limits
 
 MODES = ("trail", "goal")
+LOCALIZATIONS = ("odometry", "beacons")
 
 
 class ConfigError(ProblemsError):
@@ -54,6 +55,10 @@ class KinConfig:
     kick: tuple[int, int] = (45, -50)  # added when the obstacle is straight ahead
     straight: int = 30            # deg: |rebound| below this counts as straight ahead
     report: float = 1.0           # s between progress lines
+    localization: str = "odometry"  # odometry, or beacons: fuse DTMF beacon fixes
+    beacon_map: str | None = None  # beacon map file (mcu/localization.py), for beacons
+    beacon_gain: float = 0.5      # how far a fix pulls the estimate (1: jump to it)
+    beacon_gate: float = 500.0    # mm: fixes farther than this from the estimate are gated
 
     @property
     def limits(self) -> tuple[int, ...]:
@@ -96,6 +101,10 @@ def _choice(options: tuple[str, ...]) -> Callable[[Any], Any]:
     return check
 
 
+def _bad_text(v: Any) -> Any:
+    raise ValueError(f"expected a file name, got {v!r}")
+
+
 def _flag(v: Any) -> bool:
     if not isinstance(v, bool):
         raise ValueError(f"expected true or false, got {v!r}")
@@ -122,7 +131,9 @@ _CHECKS: Mapping[str, Callable[[Any], Any]] = {
     "limit": _optional(_numbers(8, _number(0, 500, integer=True))),
     "sptab": _numbers(8, _number(-100, 100, integer=True)),
     "kick": _numbers(2, _number(-180, 180, integer=True)), "straight": _number(0, 180),
-    "report": _number(0.1, 3600.0),
+    "report": _number(0.1, 3600.0), "localization": _choice(LOCALIZATIONS),
+    "beacon_map": _optional(lambda v: v if isinstance(v, str) and v else _bad_text(v)),
+    "beacon_gain": _number(0.01, 1.0), "beacon_gate": _number(1.0, 100000.0),
 }
 _FUZZY_KEYS = tuple(f.name for f in fields(FuzzyParams))
 
@@ -153,6 +164,8 @@ def from_mapping(data: Any, source: str = "config", lines: Mapping[str, int] | N
                 values[key] = _CHECKS[key](raw)
             except ValueError as e:
                 err(key, str(e))
+    if values.get("localization") == "beacons" and not values.get("beacon_map"):
+        err("localization", "beacons needs a beacon_map file")
     if problems:
         raise ConfigError(sorted(problems, key=lambda p: p.line or 0))
     return replace(KinConfig(), **{k: v for k, v in values.items() if v is not ...})

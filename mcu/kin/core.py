@@ -25,10 +25,13 @@ from dataclasses import dataclass
 from mcu.kin.config import KinConfig
 from mcu.kin.link import ArcosLink, LinkSettings
 from mcu.kin.navigator import IDLE, Action, MapPose, Navigator
+from mcu.localization import BeaconLocalizer, BeaconMap
+from mcu.localization import Detection as Fix
 from wires import radio
 from wires.arcos import Cmd, vel2_arg
 from wires.base import FrameError
 from wires.dle import DleDecoder
+from wires.dtmf import DETECTION_BYTES, RX_BAUD, DetectionDecoder
 
 
 @dataclass
@@ -52,7 +55,8 @@ def _signed_units(byte: int) -> int:
 
 class KinematicCore:
     def __init__(self, config: KinConfig, send_pioneer: Callable[[bytes], None],
-                 send_radio: Callable[[bytes], None]) -> None:
+                 send_radio: Callable[[bytes], None], beacon_map: BeaconMap | None = None
+                 ) -> None:
         self.config = config
         self.link = ArcosLink(send_pioneer, LinkSettings(config.sync_step, config.heartbeat,
                                                          config.sip_timeout))
@@ -70,19 +74,65 @@ class KinematicCore:
         self._misses = 0
         sx, sy, sth = config.start
         self._origin = (sx, sy, sth, math.cos(math.radians(sth)), math.sin(math.radians(sth)))
+        # ultrasonic beacons (thesis 3.5.1): the receiver board's frames, and the end of the
+        # last radio frame addressed to this robot (the strobe cycle's time origin)
+        self.beacon_decoder = DetectionDecoder()
+        self.localizer: BeaconLocalizer | None = None
+        if beacon_map is not None:
+            self.localizer = BeaconLocalizer(beacon_map, (sx, sy, math.radians(sth)),
+                                             config.beacon_gain, config.beacon_gate)
+        self._radio_frame_end: float | None = None
 
     # --- frames ---
     @property
-    def pose(self) -> MapPose:
+    def odometry_pose(self) -> MapPose:
         """The map pose from the last SIP's odometry and ``start``."""
         r = self.link.robot
         sx, sy, sth, c, s = self._origin
         return MapPose(sx + c * r.x - s * r.y, sy + s * r.x + c * r.y,
                        round(sth + r.heading) % 360)
 
+    @property
+    def pose(self) -> MapPose:
+        """The pose the MCU navigates by: odometry, or the beacon-fused estimate."""
+        odo = self.odometry_pose
+        if self.config.localization == "beacons" and self.localizer is not None:
+            est = self.localizer.pose
+            if est is not None:
+                return MapPose(est[0], est[1], round(math.degrees(est[2])) % 360)
+        return odo
+
+    def _heading_offset(self) -> float:
+        """Map heading minus the odometry's, degrees: HEAD set-points go out in the latter."""
+        return (self.pose.heading - self.link.robot.heading) % 360
+
+    def _compass(self) -> float:
+        """The heading for a beacon fix (eq. 3.16), radians: the compass, else odometry."""
+        c = self.link.robot.compass
+        return math.radians(self.odometry_pose.heading if c is None else c)
+
     # --- bytes in ---
     def pioneer_bytes(self, data: bytes, now: float) -> None:
-        self.link.feed(data, now)
+        if self.link.feed(data, now) and self.localizer is not None:
+            r = self.link.robot
+            self.localizer.predict((r.x, r.y, math.radians(r.heading)))
+
+    def beacon_bytes(self, data: bytes, now: float) -> None:
+        """Frames of the receiver board: each detection with an ITD is a fix. Its time is
+        the board's (``dt`` latched against the end of the radio frame) or, without one,
+        the frame's arrival here less its own wire time (the thesis's way: coarser, the
+        main loop's tick adds up to 10 ms)."""
+        self.beacon_decoder.feed(data)
+        for det in self.beacon_decoder.frames():
+            if self.localizer is None or not det.itd_valid:
+                continue
+            if det.dt_valid:
+                dt = det.dt_us * 1e-6
+            elif self._radio_frame_end is not None:
+                dt = now - self._radio_frame_end - DETECTION_BYTES * 10 / RX_BAUD
+            else:
+                continue
+            self.localizer.update(Fix(det.key, dt, det.itd_us * 1e-6), self._compass())
 
     def radio_bytes(self, data: bytes, now: float) -> None:
         self.radio_decoder.feed(data)
@@ -93,6 +143,8 @@ class KinematicCore:
                 self.radio.malformed += 1
                 continue
             if radio.addressed_to(message, self.config.rid):
+                if radio.classify(message) == "to_robot":
+                    self._radio_frame_end = now
                 self._on_message(message, now)
 
     def _on_message(self, message: radio.Message, now: float) -> None:
@@ -185,7 +237,7 @@ class KinematicCore:
     def _act(self, action: Action) -> None:
         link = self.link
         if action.kind == "head":
-            odo = (float(action.value) - self.config.start[2]) % 360  # type: ignore[arg-type]
+            odo = (float(action.value) - self._heading_offset()) % 360  # type: ignore[arg-type]
             link.command(Cmd.HEAD, round(odo) % 360)
         elif action.kind == "wheels":
             vl, vr = action.value  # type: ignore[misc]
@@ -206,7 +258,8 @@ class KinematicCore:
                 "arrivals": n.stats.arrivals, "obstacles": n.stats.obstacles,
                 "stalls": n.stats.stalls, "queries": self.radio.queries,
                 "misses": self.radio.misses, "syncs": self.link.stats.syncs,
-                "losses": self.link.stats.losses}
+                "losses": self.link.stats.losses,
+                "fixes": self.localizer.fixes if self.localizer else 0}
 
 
 def _clamp16(v: float) -> int:

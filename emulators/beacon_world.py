@@ -1,0 +1,66 @@
+"""The world's ``beacons:`` list (thesis 3.5.1): ultrasonic beacons, each with a DTMF key.
+
+    beacons:
+      - {name: b1, key: "1", at: [-2500, -2500], address: 1}
+      - {name: b2, key: "5", at: [2500, -2500], address: 2, level: 100, heading: 135, beam: 85}
+
+``at`` mm; ``address`` 1..30 on the strobe bus (default: its place in the list, from 1);
+``level`` dB SPL at 1 m on axis (100); ``heading`` degrees the transducer faces (omitted:
+omnidirectional in the plane); ``beam`` the total −6 dB angle (85°). Names, keys and
+addresses are unique. Checked like the rest of the world (``file:line: path: message``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from emulators.acoustics import BeaconSpec
+from emulators.world import (_BAD, COORD_LIMIT, _Checker, _describe, _list, _mapping, _name,
+                             _number, _point)
+from wires.dtmf import MAX_ADDR, TONES
+
+BEACON_KEYS = ("name", "key", "at", "address", "level", "heading", "beam")
+
+
+def check_beacons(ck: _Checker, data: Any) -> list[BeaconSpec]:
+    out: list[BeaconSpec] = []
+    seen: dict[str, dict[Any, int]] = {"name": {}, "key": {}, "address": {}}
+    for i, item in enumerate(_list(ck, data, ck.path("beacons")) or []):
+        path = ck.path(f"beacons[{i}]")
+        got = _mapping(ck, item, path, BEACON_KEYS, ("name", "key", "at"))
+        if got is None or any(k not in got for k in ("name", "key", "at")):
+            continue
+        name = _name(ck, got["name"], f"{path}.name", "beacon")
+        key = got["key"]
+        if not isinstance(key, str) or key not in TONES:
+            ck.err(f"{path}.key", f"expected a DTMF key (one of {''.join(TONES)}), got "
+                                  f"{_describe(key)}")
+            key = _BAD
+        at = _point(ck, got["at"], f"{path}.at")
+        address = got.get("address", i + 1)
+        if type(address) is not int or not 1 <= address <= MAX_ADDR:
+            ck.err(f"{path}.address", f"expected an address 1..{MAX_ADDR}, got "
+                                      f"{_describe(address)}")
+            address = _BAD
+        level = _number(ck, got.get("level", 100.0), f"{path}.level", 0, 200)
+        heading = got.get("heading")
+        if heading is not None:
+            heading = _number(ck, heading, f"{path}.heading", -360, 360)
+        beam = _number(ck, got.get("beam", 85.0), f"{path}.beam", 0, 360, lo_open=True)
+        if _BAD in (name, key, at, address, level, heading, beam):
+            continue
+        clash = False
+        for field, value in (("name", name), ("key", key), ("address", address)):
+            if value in seen[field]:
+                ck.err(f"{path}.{field}", f"duplicate beacon {field} {value!r} (first at "
+                                          f"beacons[{seen[field][value]}])")
+                clash = True
+            seen[field].setdefault(value, i)
+        if clash:
+            continue
+        if not all(abs(c) <= COORD_LIMIT for c in at):
+            continue
+        out.append(BeaconSpec(name=name, x=float(at[0]), y=float(at[1]), key=key,
+                              level_db=float(level), heading_deg=heading, beam_deg=float(beam),
+                              address=address))
+    return out

@@ -1,0 +1,453 @@
+"""Absolute localization for the kinematic MCU (thesis 3.5.1, eq. 3.14-3.16, Fig 3.11-3.16).
+
+Pure functions and one small filter: no I/O (except :func:`load_beacon_map`), no clocks;
+every time is passed in. Units: mm, seconds, radians; map frame x right, y up, heading
+0 = +x, counter-clockwise positive (as the rest of the bench).
+
+Sections:
+
+* ``# --- ultrasonic beacons ---``: DTMF-coded ultrasonic beacons fired one after another
+  by a base station after each radio frame to the robot; the receiver reports, per
+  detection, the beacon's DTMF key, the interaural time difference (ITD) of two
+  microphones and the time from the end of the radio frame to the DTMF decoder's StD
+  strobe. Distance (time of flight), azimuth (eq. 3.15) and the single-beacon fix with a
+  compass heading (eq. 3.16); least-squares trilateration from several ranges.
+* ``# --- fusion ---``: :class:`BeaconLocalizer`, a complementary filter of odometry and
+  beacon fixes.
+
+Other absolute references (the floor RFID tags of thesis 3.5.2) belong in their own
+section of this module and feed the same filter.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from bench.errors import Problem, ProblemsError
+from bench.files import load_file
+from emulators.world import read_yaml
+from wires.dtmf import TONES
+
+__all__ = [
+    "speed_of_sound", "BeaconMap", "BeaconMapError", "DTMF_KEYS", "parse_beacon_map",
+    "load_beacon_map", "strobe_time", "time_of_flight", "distance_mm", "azimuth",
+    "azimuth_flagged", "fix_from_beacon", "choose", "fix_from_ranges", "Detection",
+    "BeaconLocalizer",
+]
+
+Point = tuple[float, float]
+
+
+def speed_of_sound(temp_c: float) -> float:
+    """Speed of sound in mm/s at ``temp_c`` °C: (331.3 + 0.606·T) m/s.
+
+    This is the MCU's model, with the temperature it assumes (``BeaconMap.temperature_c``);
+    the world's true speed of sound is the emulator's, and a wrong assumed temperature is a
+    ranging error of about 0.17 %/°C."""
+    return (331.3 + 0.606 * temp_c) * 1000.0
+
+
+# --- ultrasonic beacons ----------------------------------------------------------------
+
+DTMF_KEYS = tuple(TONES)  # the 16 keys, from the wire's table
+
+
+class BeaconMapError(ProblemsError):
+    """A beacon map file is unreadable or invalid; lines read ``file:LINE: path: message``."""
+
+
+@dataclass(frozen=True)
+class BeaconMap:
+    """Where the beacons are and how the base station fires them.
+
+    Schedule: the base station sees a radio frame to the robot end at t = 0 and then sends
+    one FIRE frame per beacon, in ``order``; FIRE frame k (k = 0, 1, …) ends at
+    ``guard_s + k·spacing_s``. The beacon starts its burst ``fire_latency_s`` later; the
+    sound flies for the time of flight; the receiver's DTMF decoder raises StD
+    ``t_rec_s`` (tREC = tDP + tGTP) after the burst arrives. So a detection of beacon k
+    comes ``dt = guard + k·spacing + fire_latency + tof + t_rec`` after the radio frame."""
+
+    beacons: Mapping[str, Point]          # DTMF key → (x, y) mm in the map frame
+    order: tuple[str, ...] = ()           # the base station's strobe order; () → beacons'
+    guard_s: float = 0.005                # s: radio frame end → first FIRE frame's end
+    spacing_s: float = 0.150              # s: between successive FIRE frames
+    fire_latency_s: float = 50e-6         # s: a beacon's processing, FIRE end → burst
+    t_rec_s: float = 0.0300               # s: the decoder's detection delay tDP + tGTP
+    mic_spacing_mm: float = 200.0         # mm: a, between the receiver's two microphones
+    temperature_c: float = 20.0           # °C the MCU assumes for the speed of sound
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "beacons", {str(k): (float(x), float(y))
+                                             for k, (x, y) in self.beacons.items()})
+        object.__setattr__(self, "order", tuple(self.order) or tuple(self.beacons))
+        unknown = [k for k in self.order if k not in self.beacons]
+        if unknown:
+            raise ValueError(f"order names unknown beacons: {', '.join(unknown)}")
+
+    def index(self, key: str) -> int:
+        """Position of ``key`` in the strobe order (KeyError if it is not fired)."""
+        try:
+            return self.order.index(key)
+        except ValueError:
+            raise KeyError(key) from None
+
+
+def strobe_time(key: str, bmap: BeaconMap) -> float:
+    """s from the radio frame's end to the end of beacon ``key``'s FIRE frame:
+    ``guard + index(key)·spacing``."""
+    return bmap.guard_s + bmap.index(key) * bmap.spacing_s
+
+
+def time_of_flight(dt_s: float, key: str, bmap: BeaconMap) -> float:
+    """Time of flight (s) of beacon ``key``'s burst from the detection time ``dt_s`` (s from
+    the radio frame's end to StD): ``dt − (guard + index·spacing + fire_latency + t_rec)``.
+    KeyError if ``key`` is not in the strobe order. May be ≤ 0 for a bad detection."""
+    return dt_s - (strobe_time(key, bmap) + bmap.fire_latency_s + bmap.t_rec_s)
+
+
+def distance_mm(tof_s: float, temp_c: float) -> float:
+    """Beacon distance (mm) from the time of flight at ``temp_c`` °C."""
+    return tof_s * speed_of_sound(temp_c)
+
+
+def azimuth_flagged(itd_s: float, temp_c: float, a_mm: float) -> tuple[float, bool]:
+    """``(θ, clamped)``: eq. 3.15 θ = asin(c·Δt/a), and whether |c·Δt| > a forced θ to ±π/2.
+
+    θ is the direction of the source from the robot's forward axis, positive to the left:
+    microphone A is on the left, B on the right, ``itd_s = tB − tA`` (> 0: A hears it
+    first, the source is on the left). Two microphones cannot tell front from back: θ and
+    π − θ give the same ITD (see :func:`fix_from_beacon`)."""
+    s = speed_of_sound(temp_c) * itd_s / a_mm
+    if s > 1.0:
+        return math.pi / 2, True
+    if s < -1.0:
+        return -math.pi / 2, True
+    return math.asin(s), False
+
+
+def azimuth(itd_s: float, temp_c: float, a_mm: float) -> float:
+    """θ (rad) of eq. 3.15, clamped to ±π/2; see :func:`azimuth_flagged`."""
+    return azimuth_flagged(itd_s, temp_c, a_mm)[0]
+
+
+def fix_from_beacon(beacon_xy: Point, d_mm: float, theta: float,
+                    heading: float) -> tuple[Point, Point]:
+    """The two robot positions (front, back) seen at ``d_mm`` and azimuth ``theta`` from a
+    beacon at ``beacon_xy`` with the robot's heading ``heading`` (compass), eq. 3.16:
+    ``xR = xA − d·cos(φ + θ)``, ``yR = yA − d·sin(φ + θ)`` for a source in front, and the
+    same with θ' = π − θ for a source behind."""
+    bx, by = beacon_xy
+    out = []
+    for t in (theta, math.pi - theta):
+        out.append((bx - d_mm * math.cos(heading + t), by - d_mm * math.sin(heading + t)))
+    return out[0], out[1]
+
+
+def choose(candidates: Sequence[Point], predicted_xy: Point) -> Point:
+    """The candidate nearest the odometry prediction (front/back disambiguation)."""
+    px, py = predicted_xy
+    return min(candidates, key=lambda c: math.hypot(c[0] - px, c[1] - py))
+
+
+def fix_from_ranges(beacons_xy: Sequence[Point], ranges_mm: Sequence[float]) -> Point:
+    """Least-squares trilateration from ≥ 3 beacon ranges: subtracting the first circle's
+    equation from the others gives the linear system
+    ``2(xi − x0)·x + 2(yi − y0)·y = d0² − di² + xi² − x0² + yi² − y0²``, solved with
+    ``numpy.linalg.lstsq``. ValueError for fewer than 3 ranges or collinear beacons."""
+    if len(beacons_xy) != len(ranges_mm):
+        raise ValueError("one range per beacon")
+    if len(beacons_xy) < 3:
+        raise ValueError("trilateration needs at least 3 ranges")
+    p = np.asarray(beacons_xy, dtype=float)
+    d = np.asarray(ranges_mm, dtype=float)
+    a = 2.0 * (p[1:] - p[0])
+    b = d[0] ** 2 - d[1:] ** 2 + np.sum(p[1:] ** 2, axis=1) - np.sum(p[0] ** 2)
+    sol, _, rank, _ = np.linalg.lstsq(a, b, rcond=None)
+    if rank < 2:
+        raise ValueError("the beacons are collinear: no unique position")
+    return float(sol[0]), float(sol[1])
+
+
+# Beacon map files (schema in docs/localization.md).
+
+_SETTINGS = {  # YAML key → (BeaconMap field, lowest, highest, lowest allowed?)
+    "guard": ("guard_s", 0.0, 10.0, True),
+    "spacing": ("spacing_s", 0.0, 10.0, False),
+    "fire_latency": ("fire_latency_s", 0.0, 1.0, True),
+    "t_rec": ("t_rec_s", 0.0, 1.0, True),
+    "mic_spacing": ("mic_spacing_mm", 0.0, 10000.0, False),
+    "temperature": ("temperature_c", -50.0, 60.0, True),
+}
+_TOP = ("beacons", "order", *_SETTINGS)
+_BEACON = ("key", "x", "y")
+_COORD_LIMIT = 1e6  # mm
+
+
+def _number(v: Any) -> float | None:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        return None
+    return float(v)
+
+
+def _dtmf(v: Any) -> str | None:
+    if isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 9:
+        v = str(v)
+    if isinstance(v, str) and v.upper() in DTMF_KEYS:
+        return v.upper()
+    return None
+
+
+def parse_beacon_map(text: str, source: str = "beacons.yaml") -> BeaconMap:
+    """A :class:`BeaconMap` from YAML ``text``; :class:`BeaconMapError` lists every
+    problem as ``source:LINE: path: message``."""
+    data, lines, problems = read_yaml(text, source)
+    if data is None and problems:
+        raise BeaconMapError(problems)
+    problems = list(problems)
+
+    def err(path: str, message: str) -> None:
+        p = path
+        while p and p not in lines:
+            p = p.rpartition(".")[0] if "." in p else p.rpartition("[")[0]
+        problems.append(Problem(source, lines.get(p, 1 if data is None else None), path,
+                                message))
+
+    if not isinstance(data, dict):
+        err("(document)", f"expected a mapping with 'beacons', got {data!r}")
+        raise BeaconMapError(problems)
+    for key in data:
+        if str(key) not in _TOP:
+            err(str(key), f"unknown setting (expected one of: {', '.join(_TOP)})")
+    values: dict[str, Any] = {}
+    for key, (name, lo, hi, lo_ok) in _SETTINGS.items():
+        if key not in data:
+            continue
+        v = _number(data[key])
+        if v is None or v > hi or v < lo or (v == lo and not lo_ok):
+            op = ">=" if lo_ok else ">"
+            err(key, f"expected a number {op} {lo:g} and <= {hi:g}, got {data[key]!r}")
+        else:
+            values[name] = v
+
+    beacons: dict[str, Point] = {}
+    first: dict[str, int] = {}
+    raw = data.get("beacons")
+    if not isinstance(raw, list) or not raw:
+        err("beacons", f"expected a non-empty list of {{key, x, y}}, got {raw!r}")
+        raw = []
+    for i, item in enumerate(raw):
+        path = f"beacons[{i}]"
+        if not isinstance(item, dict):
+            err(path, f"expected a mapping {{key, x, y}}, got {item!r}")
+            continue
+        for k in item:
+            if str(k) not in _BEACON:
+                err(f"{path}.{k}", f"unknown setting (expected one of: {', '.join(_BEACON)})")
+        key = None
+        if "key" not in item:
+            err(path, "missing 'key'")
+        else:
+            key = _dtmf(item["key"])
+            if key is None:
+                err(f"{path}.key", f"expected a DTMF key (one of {' '.join(DTMF_KEYS)}), "
+                                   f"got {item['key']!r}")
+            elif key in first:
+                err(f"{path}.key", f"duplicate beacon {key!r} (first at beacons[{first[key]}])")
+                key = None
+        xy = []
+        for c in ("x", "y"):
+            if c not in item:
+                err(path, f"missing '{c}'")
+                continue
+            v = _number(item[c])
+            if v is None or abs(v) > _COORD_LIMIT:
+                err(f"{path}.{c}", f"expected a number of mm within ±{_COORD_LIMIT:g}, "
+                                   f"got {item[c]!r}")
+            else:
+                xy.append(v)
+        if key is not None:
+            first[key] = i
+            if len(xy) == 2:
+                beacons[key] = (xy[0], xy[1])
+
+    order: tuple[str, ...] = tuple(first)
+    if "order" in data:
+        raw_order = data["order"]
+        if not isinstance(raw_order, list) or not raw_order:
+            err("order", f"expected a non-empty list of beacon keys, got {raw_order!r}")
+        else:
+            seen: list[str] = []
+            for i, k in enumerate(raw_order):
+                key = _dtmf(k)
+                if key is None or key not in first:
+                    err(f"order[{i}]", f"unknown beacon {k!r} (the beacons are: "
+                                       f"{', '.join(first) or 'none'})")
+                elif key in seen:
+                    err(f"order[{i}]", f"beacon {key!r} is fired twice")
+                else:
+                    seen.append(key)
+            missing = [k for k in first if k not in seen]
+            if missing:
+                err("order", f"beacons never fired: {', '.join(missing)}")
+            order = tuple(seen)
+    if problems:
+        raise BeaconMapError(sorted(problems, key=lambda p: p.line or 0))
+    return BeaconMap(beacons=beacons, order=order, **values)
+
+
+def load_beacon_map(path: str | os.PathLike) -> BeaconMap:
+    """Read and validate the UTF-8 YAML beacon map at ``path``. Raises BeaconMapError."""
+    return load_file(path, parse_beacon_map, BeaconMapError)
+
+
+# --- fusion ----------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Detection:
+    """One report of the receiver board: the beacon's DTMF ``key``, ``dt_s`` (s from the
+    end of the radio frame to StD) and ``itd_s`` (s, tB − tA). The board counts µs: pass
+    ``dt_us · 1e-6``."""
+
+    key: str
+    dt_s: float
+    itd_s: float
+
+
+def _wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+@dataclass
+class BeaconLocalizer:
+    """A complementary filter of odometry and single-beacon fixes.
+
+    * :meth:`predict` takes the odometry pose (odometry frame) every SIP and applies its
+      increment to the estimate: the step, expressed in the robot's frame at the previous
+      odometry pose, is rotated into the estimate's frame by the estimate's heading; the
+      heading moves by the odometry's heading increment.
+    * :meth:`update` turns a detection and the compass heading into a fix (eq. 3.15-3.16),
+      picks the candidate nearer the estimate (front/back) and moves the estimate toward it
+      by ``gain`` (1: jump to the fix); the heading becomes the compass heading. A fix
+      farther than ``gate_mm`` from the estimate is rejected, unless ``agree`` consecutive
+      rejected fixes agree with each other within ``gate_mm`` (the estimate is the one that
+      is wrong): then the estimate jumps to the last of them.
+    * Uninitialised (no ``start``), a fix cannot be told front from back; the estimate is
+      set by the first fix one of whose candidates lies within ``gate_mm`` of a candidate of
+      the previous fix (moved by odometry since): two beacons, or one beacon seen from two
+      places.
+
+    Fixes from azimuths beyond ``max_azimuth`` (60°) are not taken (``wide``).
+
+    Counters: ``fixes`` (accepted), ``rejected`` (gated out), ``clamped`` (|c·Δt| > a),
+    ``invalid`` (unknown key or time of flight ≤ 0), ``resets`` (jumps after ``agree``)."""
+
+    bmap: BeaconMap
+    start: tuple[float, float, float] | None = None
+    gain: float = 0.5
+    gate_mm: float = 500.0
+    agree: int = 3
+    max_azimuth: float = math.radians(60.0)  # wider azimuths: the asin is too steep to trust
+    fixes: int = 0
+    wide: int = 0
+    rejected: int = 0
+    clamped: int = 0
+    invalid: int = 0
+    resets: int = 0
+    _est: list[float] | None = field(default=None, repr=False)
+    _odo: tuple[float, float, float] | None = field(default=None, repr=False)
+    _pending: list[Point] = field(default_factory=list, repr=False)
+    _outliers: list[Point] = field(default_factory=list, repr=False)
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.gain <= 1.0:
+            raise ValueError("gain must be in (0, 1]")
+        if self.agree < 1:
+            raise ValueError("agree must be >= 1")
+        if self.start is not None:
+            self._est = [float(v) for v in self.start]
+
+    @property
+    def pose(self) -> tuple[float, float, float] | None:
+        """The estimate ``(x, y, heading)`` in the map frame, None until initialised."""
+        return None if self._est is None else (self._est[0], self._est[1], self._est[2])
+
+    def predict(self, odo_pose: tuple[float, float, float]) -> None:
+        """Apply the increment from the previous odometry pose to ``odo_pose``."""
+        x, y, h = (float(v) for v in odo_pose)
+        prev, self._odo = self._odo, (x, y, h)
+        if prev is None:
+            return
+        dx, dy = x - prev[0], y - prev[1]
+        c, s = math.cos(prev[2]), math.sin(prev[2])
+        fwd, left = c * dx + s * dy, -s * dx + c * dy   # the step in the robot's frame
+        dh = _wrap(h - prev[2])
+        if self._est is not None:
+            ce, se = math.cos(self._est[2]), math.sin(self._est[2])
+            mx, my = ce * fwd - se * left, se * fwd + ce * left
+            self._est = [self._est[0] + mx, self._est[1] + my, _wrap(self._est[2] + dh)]
+        else:
+            mx, my = dx, dy     # no estimate frame yet: pending fixes move as the odometry
+        self._pending = [(px + mx, py + my) for px, py in self._pending]
+        self._outliers = [(px + mx, py + my) for px, py in self._outliers]
+
+    def candidates(self, det: Detection, heading: float) -> tuple[Point, Point] | None:
+        """Both positions of ``det`` at compass ``heading``; None (counted ``invalid``) for
+        an unknown key or a time of flight ≤ 0."""
+        b = self.bmap
+        if det.key not in b.beacons or det.key not in b.order:
+            self.invalid += 1
+            return None
+        tof = time_of_flight(det.dt_s, det.key, b)
+        if tof <= 0.0:
+            self.invalid += 1
+            return None
+        theta, clamped = azimuth_flagged(det.itd_s, b.temperature_c, b.mic_spacing_mm)
+        self.clamped += clamped
+        if abs(theta) > self.max_azimuth:
+            # dθ = c·dΔt / (a·cos θ): an ITD error costs twice as much at 60° as ahead
+            self.wide += 1
+            return None
+        # the board's MT8870 listens to microphone A, a/2 left of the centre: a source on
+        # the left reaches A first, by (a/2)·sin θ in the far field
+        d_centre = distance_mm(tof, b.temperature_c) + b.mic_spacing_mm / 2 * math.sin(theta)
+        return fix_from_beacon(b.beacons[det.key], d_centre, theta, heading)
+
+    def update(self, det: Detection, heading_compass: float) -> Point | None:
+        """Fuse one detection; returns the fix used, or None if none was."""
+        cands = self.candidates(det, heading_compass)
+        if cands is None:
+            return None
+        if self._est is None:
+            for c in cands:
+                if any(math.dist(c, p) <= self.gate_mm for p in self._pending):
+                    self._est = [c[0], c[1], heading_compass]
+                    self._pending = []
+                    self.fixes += 1
+                    return c
+            self._pending = list(cands)
+            return None
+        ex, ey = self._est[0], self._est[1]
+        fix = choose(cands, (ex, ey))
+        if math.dist(fix, (ex, ey)) <= self.gate_mm:
+            k = self.gain
+            self._est = [ex + k * (fix[0] - ex), ey + k * (fix[1] - ey), heading_compass]
+            self._outliers = []
+            self.fixes += 1
+            return fix
+        if self._outliers and math.dist(fix, self._outliers[-1]) > self.gate_mm:
+            self._outliers = []
+        self._outliers.append(fix)
+        if len(self._outliers) >= self.agree:
+            self._est = [fix[0], fix[1], heading_compass]
+            self._outliers = []
+            self.fixes += 1
+            self.resets += 1
+            return fix
+        self.rejected += 1
+        return None
