@@ -247,3 +247,45 @@ def test_standalone_runs_base_beacons_and_board_on_real_ports(tmp_path):
         for m in masters:
             os.close(m)
     assert math.isfinite(got[0].dt_us)
+
+
+def test_waveform_mode_identifies_the_burst_and_reports_it():
+    from bench.rig import Rig
+    from mcu.kin.config import KinConfig
+    from mcu.localization import BeaconMap
+    world = World.from_config({"room": {"width": 10000, "height": 6000},
+                               "beacons": [{"name": "b1", "key": "#", "at": [3000, 0],
+                                            "heading": 180}],
+                               "robots": {"robot": {"body": "p3dx", "pose": [0, 0, 0]}}})
+    rig = Rig(world, KinConfig(mode="goal", sync_step=0.2), None,
+              beacon_map=BeaconMap({"#": (3000.0, 0.0)}, ("#",)),
+              receiver_options={"waveform": True})
+    rig.run_until(1.0)
+    rig.send_ground(radio.Echo(1, b""))
+    rig.run_until(1.5)
+    assert rig.board.stats["detections"] == 1 and rig.board.stats["rejected"] == 0
+    # a beacon far beyond the room's noise floor: the waveform decoder cannot identify it
+    far = World.from_config({"room": None,
+                             "beacons": [{"name": "b1", "key": "#", "at": [25000, 0],
+                                          "heading": 180}],
+                             "robots": {"robot": {"body": "p3dx", "pose": [0, 0, 0]}}})
+    rig2 = Rig(far, KinConfig(mode="goal", sync_step=0.2), None,
+               beacon_map=BeaconMap({"#": (25000.0, 0.0)}, ("#",)),
+               receiver_options={"waveform": True, "min_snr_db": -20})
+    rig2.run_until(1.0)
+    rig2.send_ground(radio.Echo(1, b""))
+    rig2.run_until(1.5)
+    assert rig2.board.stats["detections"] == 0 and rig2.board.stats["heard"] == 1
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.binary(max_size=300))
+def test_fuzzed_receiver_bytes_never_crash_the_mcu(data):
+    from mcu.kin.config import KinConfig
+    from mcu.kin.core import KinematicCore
+    from mcu.localization import BeaconMap
+    core = KinematicCore(KinConfig(), lambda b: None, lambda b: None,
+                         BeaconMap({"5": (1000.0, 0.0)}, ("5",)))
+    core.beacon_bytes(data, 1.0)
+    core.beacon_bytes(bytes.fromhex("D7 03 05 03 7B 00 6E B2 00 00 F2"), 1.1)  # a good frame
+    assert core.beacon_decoder.stats.frames >= 1
