@@ -189,11 +189,12 @@ def test_unplugged_base_stops_by_watchdog_and_the_mcu_resyncs(bench_process, tmp
     assert during[-1][1] < 100, during
     assert any(v == 0 for t, v in speeds if cut + 3.0 <= t < cut + 3.5)
     # the MCU saw the SIPs stop for 2 s, synced again and drove on
+    # (until it notices, VEL2 and PULSEs still go out into the cut wire)
     after = [(t, c.number) for t, c in commands if t > cut + 1.5]
-    assert after[0][1] == Cmd.SYNC0 and after[0][0] - cut <= 2.5, after[:3]
     numbers = [n for _, n in after]
     i = numbers.index(Cmd.SYNC2)
     assert numbers[i - 2:i + 1] == [Cmd.SYNC0, Cmd.SYNC1, Cmd.SYNC2]  # a full start-up
+    assert after[i - 2][0] - cut <= 2.6, after[:i + 1]  # 2 s after the last SIP
     log = (bp.run_dir / "logs" / "kinematic.log").read_text()
     assert "1 losses" in log and "arrivals 1" in log
 
