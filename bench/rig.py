@@ -28,6 +28,7 @@ from mcu.localization import BeaconMap
 from wires import radio
 from wires.dle import DleDecoder
 from wires.dtmf import RX_BAUD, STROBE_BAUD
+from wires.pn532 import HSU_BAUD
 
 BITS_PER_BYTE = 10  # 8N1
 
@@ -89,6 +90,8 @@ class Rig:
     base_options: dict = field(default_factory=dict)
     receiver_options: dict = field(default_factory=dict)
     poll_every: float | None = None  # s between ground Echo frames (strobe triggers)
+    rfid: tuple[str, ...] = ()       # floor-tag readers to fit: "left", "right"
+    reader_options: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.clock = VirtualClock()
@@ -100,8 +103,13 @@ class Rig:
         self._server_rx = DleDecoder()
         self._ground_rx = DleDecoder()
         c = self.clock
+        self.readers: dict = {}
+        to_reader = {side: self._reader_line(side) for side in self.rfid}
         self.core = KinematicCore(self.config, self._to_pioneer, self._to_radio,
-                                  self.beacon_map)
+                                  self.beacon_map, {s: p.write for s, p in to_reader.items()})
+        for side in self.rfid:
+            back = Pipe(c, HSU_BAUD, lambda d, side=side: self.core.rfid_bytes(side, d, c.now()))
+            self.readers[side].attach(back, c)
         self.down = Pipe(c, self.baud, lambda d: self.core.pioneer_bytes(d, c.now()))
         self.up = Pipe(c, self.baud, self.device.receive)
         self.radio_down = Pipe(c, self.radio_baud, self._robot_hears)
@@ -117,6 +125,16 @@ class Rig:
         self.sim.start()
         c.call_at(0.0, self._tick)
         c.call_at(0.0, self._sample)
+
+    def _reader_line(self, side: str) -> Pipe:
+        """A PN532 at the ``side`` offset of the kinematic configuration, and the MCU's line
+        to it (115200 baud)."""
+        from emulators.rfid_reader import Pn532Device
+        offset = self.config.rfid_left if side == "left" else self.config.rfid_right
+        device = Pn532Device({"robot": self.robot, "offset": list(offset), "save": False,
+                              **self.reader_options}, self.world, self.seed)
+        self.readers[side] = device
+        return Pipe(self.clock, HSU_BAUD, device.receive)
 
     def _add_beacons(self) -> None:
         """Base station, strobe bus, beacons and receiver board (emulators.dtmf_beacons),

@@ -17,6 +17,7 @@ KINDS: dict[str, str] = {
     "echo": "emulators.echo:EchoDevice",
     "modbus_io": "emulators.modbus_io:ModbusIoDevice",
     "pioneer_sip": "emulators.pioneer_sip:PioneerDevice",
+    "rfid_reader": "emulators.rfid_reader:Pn532Device",
     "voice": "emulators.voice:VoicePc",
     "voice_converter": "emulators.voice:VoiceConverter",
 }

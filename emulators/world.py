@@ -279,7 +279,8 @@ class WorldError(ProblemsError):
 
 # --- Loader: plain data -> World ---------------------------------------------------------
 
-TOP_KEYS = ("room", "walls", "obstacles", "people", "robots", "step", "sensors", "beacons")
+TOP_KEYS = ("room", "walls", "obstacles", "people", "robots", "step", "sensors", "beacons",
+            "tags")
 ROOM_KEYS = ("width", "height")
 PERSON_KEYS = ("name", "waypoints", "speed", "radius", "loop")
 ROBOT_KEYS = ("body", "pose", "odometry")
@@ -561,10 +562,13 @@ def _load(data: Any, ck: _Checker) -> World:
         sensors = check_sensors(ck, got.get("sensors"))
         from emulators.beacon_world import check_beacons  # it builds on this module
         beacons = check_beacons(ck, got.get("beacons"))
+        from emulators.tag_world import TagMap, check_tags  # it builds on this module
+        tags = check_tags(ck, got.get("tags"))
         _check_placement(ck, room, robots)
         world = World(room, people, DEFAULT_STEP if dt is _BAD else dt)
         world.sensors = tuple(sensors)
         world.beacons = {b.name: b for b in beacons}
+        world.tags, world.tag_file = TagMap(tags, tags.file), tags.file
         for r in robots:
             world.add_robot(r.name, r.body, r.pose, r.odometry)
     if ck.problems or world is None:

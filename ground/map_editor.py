@@ -8,6 +8,9 @@
     wall   MAP --rect R | --polyline P [--cell MM]      wall cells (0xFF)
     render MAP --out PNG [--trajectory FILE] [--start X,Y,TH] [--dpi N] [--cell MM]
     show   MAP [--width COLUMNS]                        the map as ASCII
+    tags   OUT.yaml --room W,H --spacing MM             a grid of RFID floor tags
+               [--origin X,Y] [--model M] [--trail-map MAP [--scale S]]
+               [--look-ahead MM --polyline P | --arc A | --s-curve S] [--render PNG]
 
 A map file stores only the cell values (:mod:`ground.pheromap`), so the cell size is an
 option of every command that works in mm (default 200 mm, the thesis's ``a``). Trail and
@@ -24,6 +27,7 @@ import itertools
 import json
 import math
 import os
+import re
 import shutil
 import sys
 from collections.abc import Callable, Sequence
@@ -41,7 +45,7 @@ from wires.base import FrameError
 
 PROG = "python -m ground.map_editor"
 #: Options whose value may start with '-' (a negative coordinate).
-PATH_OPTIONS = ("--polyline", "--arc", "--s-curve", "--rect", "--start")
+PATH_OPTIONS = ("--polyline", "--arc", "--s-curve", "--rect", "--start", "--origin")
 SHOW_CHARS = " .:*#"           # 0, then four equal bands of 1..127
 SHOW_WALL, SHOW_RESERVED = "X", "?"
 FIGURE_INCHES = (8.0, 7.0)
@@ -49,6 +53,13 @@ WALL_RGB = (0.80, 0.15, 0.10)
 RESERVED_RGB = (0.20, 0.40, 0.90)
 ODOMETRY_BITS = 15             # ARIA keeps 15 bits of the SIP's XPOS/YPOS (ArRobot.cpp:5229)
 _ODOMETRY_MASK = (1 << ODOMETRY_BITS) - 1
+TAG_MODEL = "ntag213"          # the default model of a tag file
+TAG_UID_PREFIX = 0x04          # UID0 of an NXP tag (ISO/IEC 14443-3 manufacturer code)
+TAG_PHEROMONE_MAX = 255        # a tag's pheromone is one byte
+TAG_SCALE = 2.0                # map value (0..127) -> tag pheromone (0..255)
+TAG_LOOK_REACH = 2.0           # look-ahead only for tags within this many spacings of the path
+MAX_TAGS = 250_000
+_MODEL_NAME = re.compile(r"[A-Za-z0-9_.-]+")
 
 
 class EditorError(BenchError):
@@ -106,6 +117,27 @@ def s_curve_arg(text: str) -> list[float]:
     if values[2] <= 0:
         raise argparse.ArgumentTypeError(f"an S curve needs a positive length, got {text!r}")
     return values
+
+
+def room_arg(text: str) -> list[float]:
+    """``"width,height"``: a room's positive sides (mm)."""
+    width, height = _numbers(text, 2, "width,height")
+    if width <= 0 or height <= 0:
+        raise argparse.ArgumentTypeError(f"a room needs positive sides, got {text!r}")
+    return [width, height]
+
+
+def xy_arg(text: str) -> list[float]:
+    """``"x,y"``: a point (mm)."""
+    return _numbers(text, 2, "x,y")
+
+
+def model_arg(text: str) -> str:
+    """A tag model name: letters, digits, '_', '.', '-'."""
+    if not _MODEL_NAME.fullmatch(text):
+        raise argparse.ArgumentTypeError(f"expected a model name such as {TAG_MODEL!r}, "
+                                         f"got {text!r}")
+    return text
 
 
 def rect_arg(text: str) -> list[float]:
@@ -412,6 +444,209 @@ def _grown(limits: tuple[float, float, float, float], traj: Trajectory
             min(bottom, float(y.min())), max(top, float(y.max())))
 
 
+# -- tag grids --------------------------------------------------------------------------------
+
+@dataclass(frozen=True, slots=True)
+class Tag:
+    """One floor tag: where it lies (mm), the coordinates written into it, and optionally a
+    pheromone intensity (0..255) and a look-ahead point (mm)."""
+
+    uid: str
+    at: tuple[float, float]
+    pheromone: int | None = None
+    look: tuple[float, float] | None = None
+
+
+def tag_uid(number: int) -> str:
+    """The UID of the ``number``-th tag of a file (1-based): 0x04 then ``number`` as 6 bytes,
+    big-endian, 14 upper-case hex digits (``tag_uid(1) == "04000000000001"``)."""
+    if not 0 < number < 1 << 48:
+        raise ValueError(f"tag number {number} is outside 1..2^48-1")
+    return f"{TAG_UID_PREFIX:02X}{number:012X}"
+
+
+def _axis(low: float, high: float, origin: float, spacing: float) -> np.ndarray:
+    """``origin + k·spacing`` for every integer k that falls in ``[low, high]``."""
+    eps = 1e-9 * max(1.0, abs(low), abs(high), abs(origin))
+    first = math.ceil((low - origin - eps) / spacing)
+    last = math.floor((high - origin + eps) / spacing)
+    return origin + np.arange(first, last + 1, dtype=float) * spacing
+
+
+def tag_grid(width: float, height: float, spacing: float,
+             origin: Sequence[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The tag positions (x, y arrays, mm) of a ``width x height`` room centred on (0, 0):
+    the points ``origin + (i·spacing, j·spacing)`` inside it (edges included), ordered by
+    rows from the bottom, left to right in a row. Default origin: the lower-left corner
+    plus ``spacing / 2`` on both axes."""
+    if origin is None:
+        origin = (-width / 2 + spacing / 2, -height / 2 + spacing / 2)
+    xs = _axis(-width / 2, width / 2, origin[0], spacing)
+    ys = _axis(-height / 2, height / 2, origin[1], spacing)
+    if len(xs) * len(ys) > MAX_TAGS:
+        raise EditorError(f"{len(xs)} x {len(ys)} tags is more than {MAX_TAGS}: "
+                          f"use a larger --spacing")
+    if not len(xs) or not len(ys):
+        raise EditorError("no grid point lies in the room: check --origin and --spacing")
+    gx, gy = np.meshgrid(xs, ys)
+    return gx.ravel(), gy.ravel()
+
+
+def tag_pheromone(pmap: PheroMap, x: float, y: float, scale: float) -> int:
+    """The pheromone of a tag at (x, y): the value of the map cell under it times ``scale``,
+    rounded and clipped to 0..255; 0 off the map and on reserved cells (walls)."""
+    where = cell_at(pmap, x, y)
+    if where is None:
+        return 0
+    value = int(pmap.values[where])
+    if value >= RESERVED:
+        return 0
+    return min(TAG_PHEROMONE_MAX, round(value * scale))
+
+
+def _arc_lengths(path: np.ndarray) -> np.ndarray:
+    """Cumulative length of ``path`` at each of its points (mm), from 0."""
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+
+
+def nearest_on_path(path: np.ndarray, x: float, y: float) -> tuple[float, float]:
+    """(distance from (x, y) to ``path``, arc length of the path's nearest point); of equally
+    near points, the first along the path."""
+    a, b = path[:-1], path[1:]
+    d = b - a
+    t = np.clip(((x - a[:, 0]) * d[:, 0] + (y - a[:, 1]) * d[:, 1])
+                / np.einsum("ij,ij->i", d, d), 0.0, 1.0)
+    px, py = a[:, 0] + t * d[:, 0], a[:, 1] + t * d[:, 1]
+    dist = np.hypot(px - x, py - y)
+    k = int(np.argmin(dist))
+    along = _arc_lengths(path)[k] + t[k] * float(np.hypot(*d[k]))
+    return float(dist[k]), float(along)
+
+
+def point_along(path: np.ndarray, along: float) -> tuple[float, float]:
+    """The point of ``path`` at arc length ``along`` (mm), clamped to its ends; a closed
+    path (last point = first) wraps around."""
+    lengths = _arc_lengths(path)
+    total = float(lengths[-1])
+    if np.allclose(path[0], path[-1]):
+        along %= total
+    along = min(max(along, 0.0), total)
+    k = min(int(np.searchsorted(lengths, along, side="right")) - 1, len(path) - 2)
+    seg = lengths[k + 1] - lengths[k]
+    t = (along - lengths[k]) / seg if seg > 0 else 0.0
+    x, y = path[k] + t * (path[k + 1] - path[k])
+    return float(x), float(y)
+
+
+def look_ahead_point(path: np.ndarray, x: float, y: float, distance: float,
+                     reach: float) -> tuple[float, float] | None:
+    """The pure-pursuit target of a tag at (x, y): the point ``distance`` mm further along
+    ``path`` than the path's point nearest the tag; ``None`` when the tag is farther than
+    ``reach`` mm from the path."""
+    dist, along = nearest_on_path(path, x, y)
+    if dist > reach + 1e-9 * max(1.0, reach):
+        return None
+    return point_along(path, along + distance)
+
+
+def build_tags(xs: np.ndarray, ys: np.ndarray, pmap: PheroMap | None = None,
+               scale: float = TAG_SCALE, path: np.ndarray | None = None,
+               look_ahead: float = 0.0, reach: float = 0.0) -> list[Tag]:
+    """The tags at ``(xs, ys)``, numbered in that order, with their pheromone from ``pmap``
+    (none when 0) and their look-ahead point along ``path`` (none beyond ``reach``)."""
+    tags = []
+    for n, (x, y) in enumerate(zip(xs.tolist(), ys.tolist()), start=1):
+        pheromone = tag_pheromone(pmap, x, y, scale) if pmap is not None else 0
+        look = look_ahead_point(path, x, y, look_ahead, reach) if path is not None else None
+        tags.append(Tag(tag_uid(n), (x, y), pheromone or None, look))
+    return tags
+
+
+def _mm(value: float) -> str:
+    """A length for the tag file: an integer when whole, else to 0.1 mm."""
+    r = round(value, 1) + 0.0  # + 0.0: no '-0'
+    return str(int(r)) if r.is_integer() else f"{r:g}"
+
+
+def tag_line(tag: Tag) -> str:
+    """A tag as one YAML flow mapping: ``{uid: '04...', at: [x, y], x: x, y: y, ...}``."""
+    x, y = (_mm(v) for v in tag.at)
+    parts = [f"uid: '{tag.uid}'", f"at: [{x}, {y}]", f"x: {x}", f"y: {y}"]
+    if tag.look is not None:
+        parts.append(f"look: [{_mm(tag.look[0])}, {_mm(tag.look[1])}]")
+    if tag.pheromone is not None:
+        parts.append(f"pheromone: {tag.pheromone}")
+    return "{" + ", ".join(parts) + "}"
+
+
+def format_tags(tags: Sequence[Tag], model: str = TAG_MODEL,
+                comment: str | None = None) -> str:
+    """The tag file: ``model:`` then ``tags:``, one tag a line."""
+    head = [f"# {comment}"] if comment else []
+    return "\n".join([*head, f"model: {model}", "tags:",
+                      *(f"  - {tag_line(t)}" for t in tags)]) + "\n"
+
+
+def render_tags_png(tags: Sequence[Tag], room: Sequence[float], out: str, title: str,
+                    pmap: PheroMap | None = None, path: np.ndarray | None = None,
+                    dpi: int = 100) -> None:
+    """Draw the tags (dots coloured by pheromone, look-ahead arrows) over the room, the map
+    and the look-ahead path, if given, into a PNG of ``FIGURE_INCHES`` x ``dpi`` pixels."""
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Rectangle
+
+    fig = Figure(figsize=FIGURE_INCHES, dpi=dpi)
+    ax = fig.add_subplot()
+    w, h = room[0] / 1000, room[1] / 1000
+    left, right, bottom, top = -w / 2, w / 2, -h / 2, h / 2
+    if pmap is not None:
+        extent = extent_m(pmap)
+        ax.imshow(map_rgb(pmap.values), extent=extent, origin="upper",
+                  interpolation="nearest")
+        left, right = min(left, extent[0]), max(right, extent[1])
+        bottom, top = min(bottom, extent[2]), max(top, extent[3])
+    ax.add_patch(Rectangle((-w / 2, -h / 2), w, h, fill=False, edgecolor="black",
+                           linewidth=1.0))
+    handles = []
+    if path is not None:
+        line, = ax.plot(path[:, 0] / 1000, path[:, 1] / 1000, color="tab:blue",
+                        linewidth=1.2, linestyle="--", label="path", zorder=2.5)
+        handles.append(line)
+    x = np.array([t.at[0] for t in tags]) / 1000
+    y = np.array([t.at[1] for t in tags]) / 1000
+    has = np.array([t.pheromone is not None for t in tags])
+    if (~has).any():
+        ax.scatter(x[~has], y[~has], s=6, color="tab:gray", zorder=3)
+        handles.append(Line2D([], [], marker="o", color="tab:gray", linestyle="none",
+                              markersize=3, label="tag"))
+    if has.any():
+        norm = Normalize(0, TAG_PHEROMONE_MAX)
+        ax.scatter(x[has], y[has], s=10, c=[t.pheromone for t in tags if t.pheromone],
+                   cmap="viridis", norm=norm, zorder=4)
+        fig.colorbar(ScalarMappable(norm, cmap="viridis"), ax=ax, label="tag pheromone")
+    looks = [t for t in tags if t.look is not None]
+    if looks:
+        ax0 = np.array([t.at for t in looks]) / 1000
+        ax1 = np.array([t.look for t in looks]) / 1000
+        ax.quiver(ax0[:, 0], ax0[:, 1], ax1[:, 0] - ax0[:, 0], ax1[:, 1] - ax0[:, 1],
+                  angles="xy", scale_units="xy", scale=1, width=0.002, color="tab:orange",
+                  zorder=5)
+        handles.append(Line2D([], [], color="tab:orange", label="look-ahead"))
+    margin = 0.02 * max(right - left, top - bottom)
+    ax.set_xlim(left - margin, right + margin)
+    ax.set_ylim(bottom - margin, top + margin)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title)
+    if handles:
+        ax.legend(handles=handles, loc="upper right", fontsize="small")
+    fig.savefig(out, dpi=dpi, format="png")
+
+
 # -- commands ---------------------------------------------------------------------------------
 
 def cmd_new(args: argparse.Namespace) -> int:
@@ -462,6 +697,32 @@ def cmd_show(args: argparse.Namespace) -> int:
     pmap = load_map(args.map, args.cell)
     columns = args.width or shutil.get_terminal_size((80, 24)).columns
     print("\n".join(show_lines(pmap, columns)))
+    return 0
+
+
+def cmd_tags(args: argparse.Namespace) -> int:
+    has_path = args.polyline is not None or args.arc is not None or args.s_curve is not None
+    if has_path != (args.look_ahead is not None):
+        raise EditorError("--look-ahead and a path (--polyline, --arc, --s-curve) go together")
+    if os.path.exists(args.out) and not args.force:
+        raise EditorError(f"{args.out} exists (use --force to overwrite it)")
+    width, height = args.room
+    xs, ys = tag_grid(width, height, args.spacing, args.origin)
+    pmap = load_map(args.trail_map, args.cell) if args.trail_map is not None else None
+    path = path_from(args) if has_path else None
+    tags = build_tags(xs, ys, pmap, args.scale, path, args.look_ahead or 0.0,
+                      TAG_LOOK_REACH * args.spacing)
+    columns, rows = len(np.unique(xs)), len(np.unique(ys))
+    summary = (f"{len(tags)} tags ({columns} x {rows}), spacing {args.spacing:g} mm, "
+               f"{sum(t.pheromone is not None for t in tags)} with pheromone, "
+               f"{sum(t.look is not None for t in tags)} with look-ahead")
+    with open(args.out, "w", encoding="utf-8") as f:
+        f.write(format_tags(tags, args.model, f"room {width:g} x {height:g} mm: {summary}"))
+    if args.render is not None:
+        render_tags_png(tags, args.room, args.render,
+                        f"{os.path.basename(args.out)}: {len(tags)} tags, "
+                        f"{args.spacing:g} mm apart", pmap, path, args.dpi)
+    print(f"{args.out}: {summary}")
     return 0
 
 
@@ -535,6 +796,37 @@ def build_parser() -> argparse.ArgumentParser:
                       help="at most this many columns (default: the terminal's width)")
     _add_cell(show)
     show.set_defaults(func=cmd_show)
+
+    tags = sub.add_parser("tags", help="write a grid of RFID floor tags (YAML)")
+    tags.add_argument("out", metavar="OUT.yaml")
+    tags.add_argument("--room", type=room_arg, required=True, metavar='"W,H"',
+                      help="the room, W x H mm centred on (0, 0)")
+    tags.add_argument("--spacing", type=positive_float, required=True, metavar="MM",
+                      help="distance between neighbouring tags (mm)")
+    tags.add_argument("--origin", type=xy_arg, default=None, metavar='"X,Y"',
+                      help="a grid point (mm; default: the room's lower-left corner "
+                      "+ spacing/2)")
+    tags.add_argument("--model", type=model_arg, default=TAG_MODEL,
+                      help=f"the tags' model (default {TAG_MODEL})")
+    tags.add_argument("--trail-map", metavar="MAP",
+                      help="a pheromone map: each tag gets the value of the cell under it")
+    tags.add_argument("--scale", type=positive_float, default=TAG_SCALE,
+                      help=f"tag pheromone = map value x SCALE, at most {TAG_PHEROMONE_MAX} "
+                      f"(default {TAG_SCALE:g})")
+    tags.add_argument("--look-ahead", type=positive_float, metavar="MM",
+                      help="write the point MM further along the path (needs a path)")
+    route = tags.add_mutually_exclusive_group()
+    _add_polyline(route)
+    route.add_argument("--arc", type=arc_arg, metavar='"CX,CY,R,START,END"',
+                       help="the path is a circular arc (as for draw)")
+    route.add_argument("--s-curve", type=s_curve_arg, metavar='"X0,Y0,LENGTH,AMPL,HEADING"',
+                       help="the path is an S bend (as for draw)")
+    tags.add_argument("--force", action="store_true", help="overwrite an existing file")
+    tags.add_argument("--render", metavar="PNG", help="also draw the tags into a PNG")
+    tags.add_argument("--dpi", type=ranged_int(10, 1000), default=100,
+                      help="pixels per inch of the --render figure (default 100)")
+    _add_cell(tags)
+    tags.set_defaults(func=cmd_tags)
     return p
 
 

@@ -2,12 +2,15 @@
 
     python -m mcu.kinematic --pioneer PORT|URL --radio PORT|URL [--rid 1]
         [--config kin.yaml] [--mode trail|goal] [--start=X,Y,TH] [--baud 9600]
-        [--radio-baud 9600] [--beacons PORT|URL --beacon-map FILE] [-v]
+        [--radio-baud 9600] [--beacons PORT|URL --beacon-map FILE]
+        [--rfid-left PORT|URL] [--rfid-right PORT|URL] [-v]
 
 ``--pioneer`` is the robot base's serial line (a bench pty, ``socket://127.0.0.1:8101`` for a
 TCP emulator, or ``/dev/ttyS0`` on a real robot); ``--radio`` the radio modem;
 ``--beacons`` the ultrasonic receiver board (``docs/beacons.md``), whose fixes the MCU fuses
-with odometry when ``localization: beacons``. The work is
+with odometry when ``localization: beacons``; ``--rfid-left``/``--rfid-right`` the PN532
+floor-tag readers (115200 baud, ``docs/rfid.md``) for ``localization: tags`` and the
+``tags-gradient``/``tags-pursuit`` modes. The work is
 done by :class:`mcu.kin.core.KinematicCore`; this module is its I/O: it reads what each port
 has, runs one pass of the core every ``tick`` (10 ms), writes what the core sends, and
 reopens a port that fails (a USB adapter pulled out) once a second. A progress line every
@@ -18,6 +21,7 @@ thesis's 200 ms budget; ``SIGTERM``/Ctrl-C stops the robot and ends with a summa
 from __future__ import annotations
 
 import argparse
+import functools
 import logging
 import sys
 from collections.abc import Callable
@@ -31,6 +35,7 @@ from mcu.kin.config import MODES, ConfigError, KinConfig, load_config
 from mcu.kin.core import KinematicCore
 from mcu.localization import BeaconMapError, load_beacon_map
 from wires.dtmf import RX_BAUD
+from wires.pn532 import HSU_BAUD
 
 log = logging.getLogger("kinematic")
 
@@ -108,7 +113,7 @@ def progress(core: KinematicCore, stats: LoopStats, t: float) -> str:
     return (f"t={t:7.1f}s {s['state']:<13} link {s['link']:<7} pose ({s['x']}, {s['y']}, "
             f"{s['heading']}°) v={s['v']} mm/s {reading}"
             f"{' SERVER LOST' if s['server_lost'] else ''}; obstacles {s['obstacles']}, "
-            f"arrivals {s['arrivals']}, fixes {s['fixes']}; loop max "
+            f"arrivals {s['arrivals']}, fixes {s['fixes']}, tags {s['tags']}; loop max "
             f"{stats.period_max * 1e3:.1f} ms, busy max {stats.busy_max * 1e3:.2f} ms "
             f"(budget {CYCLE_BUDGET * 1e3:.0f} ms)")
 
@@ -123,16 +128,12 @@ def summary(core: KinematicCore, stats: LoopStats) -> str:
             f"{n.arrivals}, obstacles {n.obstacles}, rebounds {n.rebounds}, stalls {n.stalls}")
 
 
-def run(core: KinematicCore, lines: tuple[Line, Line, Line | None], clock: MonotonicClock,
-        stop: StopFlag, tick: float, report: float) -> LoopStats:
-    pioneer, radio_line, beacons = lines
+def run(core: KinematicCore, feeds: list[tuple[Line, Callable[[bytes, float], None]]],
+        clock: MonotonicClock, stop: StopFlag, tick: float, report: float) -> LoopStats:
+    """The main loop over ``feeds``: each line's bytes go to its handler in the core."""
     stats = LoopStats()
     t0 = last = clock.now()
     next_report = t0 + report
-    feeds: list[tuple[Line, Callable[[bytes, float], None]]] = [
-        (pioneer, core.pioneer_bytes), (radio_line, core.radio_bytes)]
-    if beacons is not None:
-        feeds.append((beacons, core.beacon_bytes))
     while not stop.requested:
         start = clock.now()
         gap = start - last
@@ -170,6 +171,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--radio-baud", type=int, default=9600)
     p.add_argument("--beacons", help="ultrasonic receiver board: path or URL (9600 baud)")
     p.add_argument("--beacon-map", help="beacon map file (docs/localization.md)")
+    p.add_argument("--rfid-left", help="left floor-tag reader (PN532 HSU): path or URL")
+    p.add_argument("--rfid-right", help="right floor-tag reader (PN532 HSU): path or URL")
     p.add_argument("-v", "--verbose", action="store_true")
     return p.parse_args(argv)
 
@@ -215,25 +218,37 @@ def main(argv: list[str] | None = None) -> int:
         for problem in e.problems:
             log.error("%s", problem)
         return 1
+    opened: list[Line] = []
     try:
         pioneer = Line(args.pioneer, args.baud, clock)
+        opened.append(pioneer)
         radio_line = Line(args.radio, args.radio_baud, clock)
+        opened.append(radio_line)
         beacons = Line(args.beacons, RX_BAUD, clock) if args.beacons else None
+        readers = {side: Line(url, HSU_BAUD, clock) for side, url in
+                   (("left", args.rfid_left), ("right", args.rfid_right)) if url}
     except (OSError, serial.SerialException) as e:
         log.error("%s", e)
+        for line in opened:
+            line.close()
         return 1
-    core = KinematicCore(config, pioneer.write, radio_line.write, beacon_map)
+    core = KinematicCore(config, pioneer.write, radio_line.write, beacon_map,
+                         {side: line.write for side, line in readers.items()})
+    feeds: list[tuple[Line, Callable[[bytes, float], None]]] = [
+        (pioneer, core.pioneer_bytes), (radio_line, core.radio_bytes)]
+    if beacons is not None:
+        feeds.append((beacons, core.beacon_bytes))
+    for side, line in readers.items():
+        feeds.append((line, functools.partial(core.rfid_bytes, side)))
     stop = StopFlag().install()
     log.info("running: pioneer %s, radio %s, rid %d, mode %s, start %s, dt %g s",
              args.pioneer, args.radio, config.rid, config.mode,
              ",".join(f"{v:g}" for v in config.start), config.dt)
     try:
-        stats = run(core, (pioneer, radio_line, beacons), clock, stop, config.tick,
-                    config.report)
+        stats = run(core, feeds, clock, stop, config.tick, config.report)
     finally:
-        for line in (pioneer, radio_line, beacons):
-            if line is not None:
-                line.close()
+        for line, _ in feeds:
+            line.close()
     log.info("%s", summary(core, stats))
     return 0
 

@@ -14,9 +14,9 @@ Sections:
   compass heading (eq. 3.16); least-squares trilateration from several ranges.
 * ``# --- fusion ---``: :class:`BeaconLocalizer`, a complementary filter of odometry and
   beacon fixes.
-
-Other absolute references (the floor RFID tags of thesis 3.5.2) belong in their own
-section of this module and feed the same filter.
+* ``# --- RFID floor tags ---``: :class:`TagLocalizer`, odometry reset by each floor tag
+  read (thesis 3.5.2): x, y from the tag (corrected for the reader's offset), heading from
+  the compass. Both localizers share the odometry increment (:func:`_map_increment`).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,11 +34,14 @@ from bench.files import load_file
 from emulators.world import read_yaml
 from wires.dtmf import TONES
 
+if TYPE_CHECKING:
+    from wires.floortag import FloorTag
+
 __all__ = [
     "speed_of_sound", "BeaconMap", "BeaconMapError", "DTMF_KEYS", "parse_beacon_map",
     "load_beacon_map", "strobe_time", "time_of_flight", "distance_mm", "azimuth",
     "azimuth_flagged", "fix_from_beacon", "choose", "fix_from_ranges", "Detection",
-    "BeaconLocalizer",
+    "BeaconLocalizer", "DEFAULT_READER_OFFSETS", "TagLocalizer",
 ]
 
 Point = tuple[float, float]
@@ -323,6 +326,29 @@ def _wrap(a: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
 
 
+Pose = tuple[float, float, float]
+
+
+def _map_increment(heading: float, prev: Pose, cur: Pose) -> tuple[float, float, float]:
+    """``(mx, my, dh)``: the odometry's step from ``prev`` to ``cur`` (odometry frame) for an
+    estimate whose heading is ``heading``. The step is expressed in the robot's frame at
+    ``prev`` (forward, left), then rotated by ``heading`` into the map frame; dh is the
+    odometry's heading increment, wrapped to (−π, π]."""
+    dx, dy = cur[0] - prev[0], cur[1] - prev[1]
+    c, s = math.cos(prev[2]), math.sin(prev[2])
+    fwd, left = c * dx + s * dy, -s * dx + c * dy   # the step in the robot's frame
+    dh = _wrap(cur[2] - prev[2])
+    ce, se = math.cos(heading), math.sin(heading)
+    return ce * fwd - se * left, se * fwd + ce * left, dh
+
+
+def _apply_increment(pose: Pose, prev: Pose, cur: Pose) -> Pose:
+    """``pose`` (map frame) moved by the odometry's increment from ``prev`` to ``cur``
+    (:func:`_map_increment`)."""
+    mx, my, dh = _map_increment(pose[2], prev, cur)
+    return pose[0] + mx, pose[1] + my, _wrap(pose[2] + dh)
+
+
 @dataclass
 class BeaconLocalizer:
     """A complementary filter of odometry and single-beacon fixes.
@@ -383,16 +409,12 @@ class BeaconLocalizer:
         prev, self._odo = self._odo, (x, y, h)
         if prev is None:
             return
-        dx, dy = x - prev[0], y - prev[1]
-        c, s = math.cos(prev[2]), math.sin(prev[2])
-        fwd, left = c * dx + s * dy, -s * dx + c * dy   # the step in the robot's frame
-        dh = _wrap(h - prev[2])
         if self._est is not None:
-            ce, se = math.cos(self._est[2]), math.sin(self._est[2])
-            mx, my = ce * fwd - se * left, se * fwd + ce * left
+            mx, my, dh = _map_increment(self._est[2], prev, self._odo)
             self._est = [self._est[0] + mx, self._est[1] + my, _wrap(self._est[2] + dh)]
         else:
-            mx, my = dx, dy     # no estimate frame yet: pending fixes move as the odometry
+            # no estimate frame yet: pending fixes move as the odometry
+            mx, my = x - prev[0], y - prev[1]
         self._pending = [(px + mx, py + my) for px, py in self._pending]
         self._outliers = [(px + mx, py + my) for px, py in self._outliers]
 
@@ -451,3 +473,93 @@ class BeaconLocalizer:
             return fix
         self.rejected += 1
         return None
+
+
+# --- RFID floor tags -------------------------------------------------------------------
+
+#: Where each floor reader sits, mm in the robot's frame (x forward, y left): one on each
+#: side, 150 mm from the centre (thesis 3.5.2 e: two readers mounted at the sides).
+DEFAULT_READER_OFFSETS: Mapping[str, Point] = {"left": (0.0, 150.0), "right": (0.0, -150.0)}
+
+
+def _default_offsets() -> dict[str, Point]:
+    return dict(DEFAULT_READER_OFFSETS)
+
+
+@dataclass
+class TagLocalizer:
+    """Odometry reset by floor tags (thesis 3.5.2 f, g).
+
+    * :meth:`predict` takes the odometry pose (odometry frame) every SIP and applies its
+      increment to the estimate exactly as :meth:`BeaconLocalizer.predict` does (the shared
+      :func:`_map_increment`). Between two tags this is all there is (3.5.2 g).
+    * :meth:`update` takes a tag read by the reader on ``side`` and the compass heading: the
+      tag is under the reader, which sits at ``reader_offsets[side]`` in the robot's frame,
+      so the robot's centre is ``(tag.x, tag.y) − R(heading)·offset``; the estimate becomes
+      that centre and the compass heading (3.5.2 f: a reset, not a blend — the tag's
+      position error is the grid's and the reader field's, a few cm, and does not grow).
+    * Uninitialised (no ``start``), the first tag sets the estimate.
+
+    A ``compass_heading_rad`` of None (no compass reading) keeps the estimate's heading for
+    the offset and the reset; with no estimate either, the read is not taken
+    (``no_heading``). Counters: ``resets`` (reads taken), ``no_heading``."""
+
+    reader_offsets: Mapping[str, Point] = field(default_factory=_default_offsets)
+    start: tuple[float, float, float] | None = None
+    resets: int = 0
+    no_heading: int = 0
+    _est: tuple[float, float, float] | None = field(default=None, repr=False)
+    _odo: tuple[float, float, float] | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        self.reader_offsets = {str(k): (float(v[0]), float(v[1]))
+                               for k, v in self.reader_offsets.items()}
+        if self.start is not None:
+            self._est = (float(self.start[0]), float(self.start[1]), float(self.start[2]))
+
+    @property
+    def pose(self) -> tuple[float, float, float] | None:
+        """The estimate ``(x, y, heading)`` in the map frame, None until initialised."""
+        return self._est
+
+    def predict(self, odo_pose: tuple[float, float, float]) -> None:
+        """Apply the increment from the previous odometry pose to ``odo_pose``."""
+        cur = (float(odo_pose[0]), float(odo_pose[1]), float(odo_pose[2]))
+        prev, self._odo = self._odo, cur
+        if prev is not None and self._est is not None:
+            self._est = _apply_increment(self._est, prev, cur)
+
+    def align(self, compass_heading_rad: float, gain: float = 1.0) -> None:
+        """Pull the heading towards the compass's between tags too: odometry's heading
+        drifts with a wheel error (Fig 3.2: 30° in 10 m), the compass's does not, and every
+        increment is turned by this heading. ``gain`` < 1 averages the compass's 2° steps
+        (the SIP's compass byte) with odometry's smooth heading (a complementary filter)."""
+        if self._est is not None:
+            x, y, h = self._est
+            self._est = (x, y, _wrap(h + gain * _wrap(float(compass_heading_rad) - h)))
+
+    def centre(self, side: str, tag_xy: Point, heading: float) -> Point:
+        """The robot's centre when the reader on ``side`` is over ``tag_xy`` at ``heading``:
+        ``tag − R(heading)·offset``. KeyError for a side with no offset."""
+        dx, dy = self.reader_offsets[side]
+        c, s = math.cos(heading), math.sin(heading)
+        return tag_xy[0] - (c * dx - s * dy), tag_xy[1] - (s * dx + c * dy)
+
+    def update(self, side: str, tag: FloorTag,
+               compass_heading_rad: float | None) -> Point | None:
+        """Reset the estimate from ``tag`` (anything with ``x``, ``y`` in mm) read by the
+        reader on ``side``; returns the robot's centre, or None if there was no heading."""
+        if side not in self.reader_offsets:
+            raise KeyError(f"no reader offset for side {side!r} "
+                           f"(known: {', '.join(self.reader_offsets)})")
+        if compass_heading_rad is None:
+            if self._est is None:
+                self.no_heading += 1
+                return None
+            heading = self._est[2]
+        else:
+            heading = _wrap(float(compass_heading_rad))
+        cx, cy = self.centre(side, (float(tag.x), float(tag.y)), heading)
+        self._est = (cx, cy, heading)
+        self.resets += 1
+        return cx, cy

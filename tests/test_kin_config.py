@@ -125,7 +125,8 @@ def test_not_a_mapping() -> None:
 def test_every_problem_at_once_sorted_by_line() -> None:
     lines = _errors("rid: x\nmode: fast\nbogus: 1\nsptab: [1]\n")
     assert [line.split(":")[1] for line in lines] == ["1", "2", "3", "4"]
-    assert lines[1] == "kin.yaml:2: mode: expected one of trail, goal, got 'fast'"
+    assert lines[1] == ("kin.yaml:2: mode: expected one of trail, goal, tags-gradient, "
+                        "tags-pursuit, got 'fast'")
 
 
 def test_source_name_is_used() -> None:

@@ -239,6 +239,6 @@ def test_registry_rows() -> None:
 
 
 def test_registry_unknown_lists_known() -> None:
-    known = r"\(known: arcos, dtmf, modbus, radio, raw, strobe\)"
+    known = r"\(known: arcos, dtmf, modbus, pn532, radio, raw, strobe\)"
     with pytest.raises(KeyError, match=r"unknown protocol 'nope' " + known):
         registry.get("nope")

@@ -206,7 +206,7 @@ def test_room_null_and_no_robots():
 
 # --- loader: errors ----------------------------------------------------------------------
 
-ALLOWED = "room, walls, obstacles, people, robots, step, sensors, beacons"
+ALLOWED = "room, walls, obstacles, people, robots, step, sensors, beacons, tags"
 
 
 @pytest.mark.parametrize("data, message", [

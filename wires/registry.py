@@ -10,7 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from wires import arcos, dle, dtmf, modbus_rtu, radio, raw
+from wires import arcos, dle, dtmf, modbus_rtu, pn532, radio, raw
 from wires.base import Decoder
 
 
@@ -61,6 +61,13 @@ PROTOCOLS: dict[str, ProtocolInfo] = {
         description="DTMF receiver board: 11-byte D7 detection frames (MT8870 code, ITD, dt)",
         decoder=dtmf.DetectionDecoder,
         annotate=dtmf.annotate,
+    ),
+    "pn532": ProtocolInfo(
+        name="pn532",
+        description="NXP PN532 NFC reader HSU link: 00 00 FF LEN LCS D4/D5 ... DCS 00 frames "
+                    "(normal and extended), ACK/NACK and error frames, both directions",
+        decoder=pn532.Pn532Decoder,
+        annotate=pn532.annotate,
     ),
 }
 

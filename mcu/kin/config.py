@@ -18,8 +18,8 @@ from emulators.world import read_yaml
 from mcu.kin.fuzzy import FuzzyParams
 from mcu.kin.rebound import DEFAULT_K, DEFAULT_SPTAB, bubble_limits
 
-MODES = ("trail", "goal")
-LOCALIZATIONS = ("odometry", "beacons")
+MODES = ("trail", "goal", "tags-gradient", "tags-pursuit")
+LOCALIZATIONS = ("odometry", "beacons", "tags")
 
 
 class ConfigError(ProblemsError):
@@ -28,7 +28,8 @@ class ConfigError(ProblemsError):
 
 @dataclass(frozen=True)
 class KinConfig:
-    mode: str = "trail"           # trail: follow the pheromone trail; goal: straight to it
+    mode: str = "trail"           # trail: the pheromone server's trail; goal: straight to it;
+    #                               tags-gradient / tags-pursuit: floor tags (thesis 5.3.2)
     rid: int = 1                  # robot id on the radio
     start: tuple[float, float, float] = (0.0, 0.0, 0.0)  # map pose of the odometry origin
     dt: float = 0.2               # s: DELTA_T, one navigation step (thesis 7.4)
@@ -59,6 +60,11 @@ class KinConfig:
     beacon_map: str | None = None  # beacon map file (mcu/localization.py), for beacons
     beacon_gain: float = 0.5      # how far a fix pulls the estimate (1: jump to it)
     beacon_gate: float = 500.0    # mm: fixes farther than this from the estimate are gated
+    rfid_left: tuple[float, float] = (0.0, 150.0)    # mm, robot frame (+y left): reader
+    rfid_right: tuple[float, float] = (0.0, -150.0)  # antennas at the robot's sides
+    tag_memory: float = 1.0       # s a tag's pheromone counts as the reader's reading
+    wheel_base: float = 357.14    # mm: pure pursuit's b (P3-DX: 2 / 0.0056)
+    compass_gain: float = 0.2     # per SIP: how fast the tag pose's heading follows the compass
 
     @property
     def limits(self) -> tuple[int, ...]:
@@ -134,6 +140,9 @@ _CHECKS: Mapping[str, Callable[[Any], Any]] = {
     "report": _number(0.1, 3600.0), "localization": _choice(LOCALIZATIONS),
     "beacon_map": _optional(lambda v: v if isinstance(v, str) and v else _bad_text(v)),
     "beacon_gain": _number(0.01, 1.0), "beacon_gate": _number(1.0, 100000.0),
+    "rfid_left": _numbers(2, _number(-2000, 2000)), "rfid_right": _numbers(2, _number(-2000, 2000)),
+    "tag_memory": _number(0.01, 60.0), "wheel_base": _number(50.0, 2000.0),
+    "compass_gain": _number(0.0, 1.0),
 }
 _FUZZY_KEYS = tuple(f.name for f in fields(FuzzyParams))
 

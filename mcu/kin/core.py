@@ -19,13 +19,14 @@ program (:mod:`mcu.kinematic`) on real ports and in the virtual rig (:mod:`bench
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 from mcu.kin.config import KinConfig
 from mcu.kin.link import ArcosLink, LinkSettings
 from mcu.kin.navigator import IDLE, Action, MapPose, Navigator
-from mcu.localization import BeaconLocalizer, BeaconMap
+from mcu.kin.rfid import TagRead, TagReader
+from mcu.localization import BeaconLocalizer, BeaconMap, TagLocalizer
 from mcu.localization import Detection as Fix
 from wires import radio
 from wires.arcos import Cmd, vel2_arg
@@ -55,8 +56,8 @@ def _signed_units(byte: int) -> int:
 
 class KinematicCore:
     def __init__(self, config: KinConfig, send_pioneer: Callable[[bytes], None],
-                 send_radio: Callable[[bytes], None], beacon_map: BeaconMap | None = None
-                 ) -> None:
+                 send_radio: Callable[[bytes], None], beacon_map: BeaconMap | None = None,
+                 send_rfid: Mapping[str, Callable[[bytes], None]] | None = None) -> None:
         self.config = config
         self.link = ArcosLink(send_pioneer, LinkSettings(config.sync_step, config.heartbeat,
                                                          config.sip_timeout))
@@ -82,6 +83,12 @@ class KinematicCore:
             self.localizer = BeaconLocalizer(beacon_map, (sx, sy, math.radians(sth)),
                                              config.beacon_gain, config.beacon_gate)
         self._radio_frame_end: float | None = None
+        # floor RFID tags (thesis 3.5.2, 5.3.2): one PN532 per side
+        self.readers = {side: TagReader(send, side) for side, send in (send_rfid or {}).items()}
+        self.tags = TagLocalizer({"left": config.rfid_left, "right": config.rfid_right},
+                                 (sx, sy, math.radians(sth))) if self.readers else None
+        self.last_tag: dict[str, tuple[float, TagRead]] = {}  # side -> (time, read)
+        self.look: tuple[float, float] | None = None          # the last tag's look-ahead
 
     # --- frames ---
     @property
@@ -96,10 +103,10 @@ class KinematicCore:
     def pose(self) -> MapPose:
         """The pose the MCU navigates by: odometry, or the beacon-fused estimate."""
         odo = self.odometry_pose
-        if self.config.localization == "beacons" and self.localizer is not None:
-            est = self.localizer.pose
-            if est is not None:
-                return MapPose(est[0], est[1], round(math.degrees(est[2])) % 360)
+        fused = {"beacons": self.localizer, "tags": self.tags}.get(self.config.localization)
+        est = fused.pose if fused is not None else None
+        if est is not None:
+            return MapPose(est[0], est[1], round(math.degrees(est[2])) % 360)
         return odo
 
     def _heading_offset(self) -> float:
@@ -113,9 +120,35 @@ class KinematicCore:
 
     # --- bytes in ---
     def pioneer_bytes(self, data: bytes, now: float) -> None:
-        if self.link.feed(data, now) and self.localizer is not None:
+        if self.link.feed(data, now):
             r = self.link.robot
-            self.localizer.predict((r.x, r.y, math.radians(r.heading)))
+            for fused in (self.localizer, self.tags):
+                if fused is not None:
+                    fused.predict((r.x, r.y, math.radians(r.heading)))
+            if self.tags is not None and r.compass is not None:
+                self.tags.align(math.radians(r.compass), self.config.compass_gain)
+
+    def rfid_bytes(self, side: str, data: bytes, now: float) -> None:
+        """Bytes from the PN532 on ``side``: each new tag resets the pose (thesis 3.5.2)
+        and gives its pheromone and look-ahead point to the tag modes (5.3.2)."""
+        reader = self.readers[side]
+        reader.feed(data, now)
+        for read in reader.reads:
+            self.last_tag[side] = (now, read)
+            if read.tag.look is not None:
+                self.look = read.tag.look
+            if self.tags is not None:
+                self.tags.update(side, read.tag, self._compass())
+        reader.reads.clear()
+
+    def tag_reading(self, now: float) -> tuple[int, int]:
+        """(PL, PR) for tags-gradient: the pheromone of each side's last tag, if recent."""
+        def level(side: str) -> int:
+            t, read = self.last_tag.get(side, (-math.inf, None))
+            if read is None or now - t > self.config.tag_memory:
+                return 0
+            return read.tag.pheromone or 0
+        return level("left"), level("right")
 
     def beacon_bytes(self, data: bytes, now: float) -> None:
         """Frames of the receiver board: each detection with an ITD is a fix. Its time is
@@ -181,6 +214,8 @@ class KinematicCore:
     def poll(self, now: float) -> None:
         """One pass of the main loop: link timers, then the Δt step when it is due."""
         self.link.poll(now)
+        for reader in self.readers.values():
+            reader.poll(now)
         if self._pending is not None and (self._fresh is not None or now >= self._pending):
             self._finish_query(now)
         if self._next_cycle is None or now - self._next_cycle > self.config.dt:
@@ -223,7 +258,9 @@ class KinematicCore:
 
     def _step(self, now: float, reading: tuple[int, int] | None) -> None:
         r = self.link.robot
-        self.nav.step(now, self.pose, r.sonar, r.stall, reading, r.front_bumper)
+        if self.config.mode == "tags-gradient":
+            reading = self.tag_reading(now)
+        self.nav.step(now, self.pose, r.sonar, r.stall, reading, r.front_bumper, self.look)
 
     # --- bytes out ---
     def _flush(self, now: float) -> None:
@@ -259,7 +296,8 @@ class KinematicCore:
                 "stalls": n.stats.stalls, "queries": self.radio.queries,
                 "misses": self.radio.misses, "syncs": self.link.stats.syncs,
                 "losses": self.link.stats.losses,
-                "fixes": self.localizer.fixes if self.localizer else 0}
+                "fixes": self.localizer.fixes if self.localizer else 0,
+                "tags": self.tags.resets if self.tags else 0}
 
 
 def _clamp16(v: float) -> int:

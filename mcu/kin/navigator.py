@@ -29,8 +29,9 @@ import math
 from dataclasses import dataclass, replace
 
 from mcu.kin.config import KinConfig
-from mcu.kin.fuzzy import FuzzyController, FuzzyOutput
+from mcu.kin.fuzzy import FuzzyController, FuzzyOutput, vel2_units
 from mcu.kin.link import FRONT
+from mcu.kin.pursuit import pure_pursuit
 from mcu.kin.rebound import check_obstacles, new_heading, rebound_angle
 from wires import radio
 
@@ -99,6 +100,7 @@ class Navigator:
         self._detour_from = (0.0, 0.0)
         self._stalled = False
         self._qnil_since: float | None = None
+        self._look: tuple[float, float] | None = None
         self._lost = False
 
     # --- commands from the radio ---
@@ -116,7 +118,8 @@ class Navigator:
 
     # --- the Δt step ---
     def step(self, now: float, pose: MapPose, sonar: list[int], stall: bool,
-             reading: tuple[int, int] | None = None, front_bumper: bool = False) -> None:
+             reading: tuple[int, int] | None = None, front_bumper: bool = False,
+             look: tuple[float, float] | None = None) -> None:
         if self.state == IDLE or now < self._hold_until:
             return
         sonar = sonar[:FRONT]
@@ -132,6 +135,7 @@ class Navigator:
                 self._hold_until = now + self.config.stall_backoff / 200.0 + 0.5
             self._enter(OBSTACLE)
             return
+        self._look = look
         handler = {AIM: self._aim, TURN: self._turn, DRIVE: self._drive,
                    OBSTACLE: self._obstacle, REBOUND_TURN: self._turn,
                    DETOUR_DRIVE: self._drive}[self.state]
@@ -149,7 +153,7 @@ class Navigator:
 
     def _aim(self, now: float, pose: MapPose, sonar: list[int], reading) -> None:
         self.fuzzy.reset()
-        if self.config.mode == "trail":
+        if self.config.mode != "goal":  # a trail (pheromones or tags) leads the way
             self._enter(DRIVE)
             return
         assert self.target is not None
@@ -188,7 +192,12 @@ class Navigator:
         if detour and self.config.early_return and self._goal_clear(pose, sonar):
             self._restore()
             return
-        if self.config.mode == "trail" and not detour and not self._trail_lost(now, reading):
+        mode = self.config.mode
+        if mode == "tags-pursuit" and not detour and self._look is not None:
+            self._pursue(pose)
+            return
+        if (mode in ("trail", "tags-gradient") and not detour
+                and not self._trail_lost(now, reading)):
             out = self.fuzzy.step(*(reading or (0, 0)))
         else:
             error = wrap180(bearing(pose, *self.target) - pose.heading)
@@ -203,6 +212,14 @@ class Navigator:
             self.stats.reaims += 1
             self.actions.append(Action("halt"))
             self._restore() if detour else self._enter(AIM)
+
+    def _pursue(self, pose: MapPose) -> None:
+        """Thesis 5.3.2, Fig 5.17: pure pursuit on the look-ahead point the last tag held."""
+        assert self._look is not None
+        p = self.config.fuzzy
+        vl, vr = pure_pursuit((pose.x, pose.y, math.radians(pose.heading)), self._look,
+                              p.mid, self.config.wheel_base, p.high)
+        self.actions.append(Action("wheels", (vel2_units(round(vl)), vel2_units(round(vr)))))
 
     def _trail_lost(self, now: float, reading: tuple[int, int] | None) -> bool:
         """Trail mode: no pheromone on either antenna for ``lost_after`` s (a detour or an

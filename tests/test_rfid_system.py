@@ -1,0 +1,95 @@
+"""Floor tags end to end: the kinematic MCU with two PN532 readers, on the virtual rig and
+as a program on a bench (real ptys), and the thesis 3.5.2 / 5.3.2 figures."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+
+from bench.experiment.rfid import localization, tag_entries, trail
+from ground import map_editor
+from tests.conftest import ROOT
+from wires import radio
+
+pytestmark = pytest.mark.timeout(180)
+
+
+def test_tag_resets_hold_the_pose_over_50_m_where_odometry_drifts():
+    r = localization(laps=3)            # 3 laps of a 4.2 m square: 50 m
+    assert r.distance_mm > 49000
+    assert r.odometry_max_mm > 1000     # the 1 % wheel error alone: metres (Fig 3.2)
+    # the 30 mm field (the tag may be anywhere in it) and the compass's 2° steps bound
+    # what a reset can do: 75 mm measured, docs/rfid.md
+    assert r.tags_max_mm < 100 and r.tags_final_mm < 60
+    assert r.resets > 50
+
+
+def test_pure_pursuit_on_look_ahead_tags_follows_the_right_angle():
+    r = trail("right_angle", "tags-pursuit", root=str(ROOT))
+    assert r.reached and r.tags_read > 50
+    assert r.rms_xte_mm < 60 and r.max_xte_mm < 250  # the server's method: 60 / 215 mm
+
+
+def test_gradient_tags_reach_the_end_of_the_s_curve():
+    r = trail("s_curve", "tags-gradient", root=str(ROOT))
+    assert r.reached and r.tags_read > 50
+
+
+def test_the_program_reads_tags_through_two_readers_on_a_bench(bench_process, tmp_path):
+    xs, ys = map_editor.tag_grid(3000.0, 1800.0, 300.0)
+    tags = tag_entries(map_editor.build_tags(xs, ys))
+    (tmp_path / "kin.yaml").write_text("sync_step: 0.2\nreport: 1.0\nlocalization: tags\n")
+    wiring = f"""
+bench: {{grace: 3}}
+wires:
+  base:
+    baud: 9600
+    protocol: arcos
+    ends: {{robot: {{kind: internal}}, mcu: {{kind: pty}}}}
+  radio:
+    baud: 9600
+    protocol: radio
+    ends: {{robot: {{kind: pty}}, ground: {{kind: pty}}}}
+  left:
+    baud: 115200
+    protocol: pn532
+    ends: {{reader: {{kind: internal}}, mcu: {{kind: pty}}}}
+  right:
+    baud: 115200
+    protocol: pn532
+    ends: {{reader: {{kind: internal}}, mcu: {{kind: pty}}}}
+emulators:
+  pioneer: {{kind: pioneer_sip, port: base.robot}}
+  left: {{kind: rfid_reader, port: left.reader, options: {{offset: [0, 150]}}}}
+  right: {{kind: rfid_reader, port: right.reader, options: {{offset: [0, -150]}}}}
+programs:
+  kinematic:
+    cmd: [python, -m, mcu.kinematic, --pioneer, "{{ports.base.mcu}}", --radio,
+          "{{ports.radio.robot}}", --mode, goal, --config, "{tmp_path / 'kin.yaml'}",
+          "--start=-1200,-300,0", --rfid-left, "{{ports.left.mcu}}",
+          --rfid-right, "{{ports.right.mcu}}"]
+    cwd: "{ROOT}"
+world:
+  room: {{width: 3000, height: 1800}}
+  tags: {json.dumps(tags)}
+  robots:
+    robot: {{body: p3dx, pose: [-1200, -300, 0]}}
+goal:
+  at: [1050, -300]
+  within: 300
+  timeout: 40
+"""
+    bp = bench_process(wiring)
+    bp.wait_for("bench up")
+    time.sleep(2.0)  # the MCU's start-up
+    ports = json.loads((bp.run_dir / "bench.json").read_text())["ports"]
+    import serial
+    with serial.serial_for_url(ports["radio.ground"], 9600) as ground:
+        ground.write(radio.frame(radio.DefineTarget(1, 1050, -300, 0)))
+    assert bp.finish(timeout=60) == 0, "".join(bp.output)
+    log = (bp.run_dir / "logs" / "kinematic.log").read_text()
+    # the readers' lines, y = -300 ± 150, run over the tag rows at -150 and -450
+    last = [line for line in log.splitlines() if ", tags " in line][-1]
+    assert int(last.split(", tags ")[1].split(";")[0]) >= 10, last
