@@ -113,10 +113,16 @@ class KinematicCore:
         """Map heading minus the odometry's, degrees: HEAD set-points go out in the latter."""
         return (self.pose.heading - self.link.robot.heading) % 360
 
-    def _compass(self) -> float:
-        """The heading for a beacon fix (eq. 3.16), radians: the compass, else odometry."""
-        c = self.link.robot.compass
-        return math.radians(self.odometry_pose.heading if c is None else c)
+    def _compass(self, now: float | None = None) -> float:
+        """The heading for a fix (eq. 3.16, 3.5.2), radians: the compass, else odometry —
+        both as of the last SIP; with ``now``, carried on by the wheels' turn rate since
+        (a robot turning at 100°/s is 10° past a SIP 100 ms old)."""
+        r = self.link.robot
+        deg = self.odometry_pose.heading if r.compass is None else r.compass
+        if now is not None and self.link.last_sip is not None:
+            omega = (r.right_vel - r.left_vel) / self.config.wheel_base  # rad/s
+            deg += math.degrees(omega * max(0.0, now - self.link.last_sip))
+        return math.radians(deg)
 
     # --- bytes in ---
     def pioneer_bytes(self, data: bytes, now: float) -> None:
@@ -138,7 +144,7 @@ class KinematicCore:
             if read.tag.look is not None:
                 self.look = read.tag.look
             if self.tags is not None:
-                self.tags.update(side, read.tag, self._compass())
+                self.tags.update(side, read.tag, self._compass(now))
         reader.reads.clear()
 
     def tag_reading(self, now: float) -> tuple[int, int]:

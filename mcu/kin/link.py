@@ -113,6 +113,11 @@ class ArcosLink:
         self._next_pulse = 0.0
         self._answered = False
 
+    @property
+    def last_sip(self) -> float | None:
+        """When the last SIP came (None before the first)."""
+        return self._last_sip if self.robot.sips else None
+
     # --- commands ---
     def command(self, number: int, arg: int | None = None) -> None:
         """Send one command (ignored while the link is not up: the robot would not act)."""
