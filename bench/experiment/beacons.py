@@ -126,9 +126,9 @@ def loop_world(wheel_error: float = 0.01) -> dict:
 def drift(laps: int = 2, side_mm: float = 4000.0, wheel_error: float = 0.01,
           localization: str = "beacons", seed: int = 1) -> Drift:
     """Drive ``laps`` of a square (goal mode, one corner after the other) and compare."""
+    from bench.experiment.loop import drive_loop
     from bench.rig import Rig
     from mcu.kin.config import KinConfig
-    from wires import radio
 
     world = World.from_config(loop_world(wheel_error))
     bmap = loc.BeaconMap({b.key: (b.x, b.y) for b in world.beacons.values()},
@@ -137,18 +137,7 @@ def drift(laps: int = 2, side_mm: float = 4000.0, wheel_error: float = 0.01,
     cfg = KinConfig(mode="goal", start=(x0, y0, 0.0), sync_step=0.2, localization=localization,
                     beacon_map="(in memory)")
     rig = Rig(world, cfg, None, beacon_map=bmap, poll_every=0.5, seed=seed)
-    rig.run_until(2.0)
-    corners = [(x0 + side_mm, y0), (x0 + side_mm, y0 + side_mm), (x0, y0 + side_mm), (x0, y0)]
-    nav = rig.core.nav
-    for k, (x, y) in enumerate(corners * laps):
-        rig.send_ground(radio.DefineTarget(cfg.rid, round(x), round(y), 0))
-        if not rig.run_while(lambda k=k: nav.stats.arrivals <= k, 120):
-            break
-    samples = rig.samples[int(2.0 / rig.sample_every):]
-    fused = [math.dist((s.x, s.y), (s.est_x, s.est_y)) for s in samples]
-    odo = [math.dist((s.x, s.y), (s.odo_x, s.odo_y)) for s in samples]
-    xy = np.array([(s.x, s.y) for s in samples])
-    dist = float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
+    e = drive_loop(rig, side_mm, laps)
     fixes = rig.core.localizer.fixes if rig.core.localizer else 0
-    return Drift(dist, rig.clock.now(), max(fused), fused[-1], max(odo), odo[-1], fixes,
-                 nav.stats.arrivals // 4)
+    return Drift(e.distance_mm, e.robot_s, e.fused_max_mm, e.fused_final_mm,
+                 e.odometry_max_mm, e.odometry_final_mm, fixes, e.laps)

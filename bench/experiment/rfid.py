@@ -13,15 +13,14 @@ The tag files are the map editor's (``ground.map_editor.build_tags``).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from bench.experiment.metrics import track_metrics
+from emulators.world import World
 from ground import map_editor
 from ground.pheromap import load_map
-from emulators.world import World
 
 ROOM = (12000.0, 12000.0)
 
@@ -54,9 +53,9 @@ def localization(laps: int = 3, side_mm: float = 4200.0, spacing: float = 300.0,
                  wheel_error: float = 0.01, seed: int = 1, field_radius: float = 30.0
                  ) -> TagDrift:
     """A square loop (goal mode, corner after corner) over a tag grid of ``spacing``."""
+    from bench.experiment.loop import drive_loop
     from bench.rig import Rig
     from mcu.kin.config import KinConfig
-    from wires import radio
 
     xs, ys = map_editor.tag_grid(*ROOM, spacing)
     x0 = y0 = -side_mm / 2
@@ -68,20 +67,10 @@ def localization(laps: int = 3, side_mm: float = 4200.0, spacing: float = 300.0,
     cfg = KinConfig(mode="goal", start=(x0, y0, 0.0), sync_step=0.2, localization="tags")
     rig = Rig(world, cfg, None, rfid=("left", "right"), seed=seed,
               reader_options={"field_radius": field_radius})
-    rig.run_until(2.0)
-    corners = [(x0 + side_mm, y0), (x0 + side_mm, y0 + side_mm), (x0, y0 + side_mm), (x0, y0)]
-    nav = rig.core.nav
-    for k, (x, y) in enumerate(corners * laps):
-        rig.send_ground(radio.DefineTarget(cfg.rid, round(x), round(y), 0))
-        if not rig.run_while(lambda k=k: nav.stats.arrivals <= k, 120):
-            break
-    samples = rig.samples[int(2.0 / rig.sample_every):]
-    est = [math.dist((s.x, s.y), (s.est_x, s.est_y)) for s in samples]
-    odo = [math.dist((s.x, s.y), (s.odo_x, s.odo_y)) for s in samples]
-    xy = np.array([(s.x, s.y) for s in samples])
-    dist = float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
+    e = drive_loop(rig, side_mm, laps)
     resets = rig.core.tags.resets if rig.core.tags is not None else 0
-    return TagDrift(dist, rig.clock.now(), max(est), est[-1], max(odo), odo[-1], resets)
+    return TagDrift(e.distance_mm, e.robot_s, e.fused_max_mm, e.fused_final_mm,
+                    e.odometry_max_mm, e.odometry_final_mm, resets)
 
 
 TRAILS = {
