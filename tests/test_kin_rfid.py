@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import pytest
 
-from mcu.kin.rfid import WAKE_UP, ReaderSettings, TagRead, TagReader, ndef_end
-from wires.floortag import FloorTag, user_memory
+from mcu.kin.rfid import WAKE_UP, ReaderSettings, TagRead, TagReader
+from wires.floortag import FloorTag, ndef_end, user_memory
 from wires.pn532 import chip_response
 
 pytestmark = pytest.mark.timeout(30)

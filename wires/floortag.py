@@ -209,11 +209,15 @@ def _records(message: bytes, base: int) -> list[tuple[int, bytes, int, int]]:
             return records
 
 
-def _find(data: bytes, type_: bytes) -> tuple[int, FloorTag]:
-    """(offset of the payload in ``data``, the tag) of the first matching record."""
-    data = bytes(data)
-    wanted = bytes(type_).lower()
-    seen_ndef = False
+class _Short(Exception):
+    """The memory stops inside a TLV (at ``at``)."""
+
+
+def _tlvs(data: bytes):
+    """(type, offset of the value, length) of each TLV, the terminator last as
+    ``(FE, offset after it, 0)`` (NULL TLVs skipped; lengths in the 1- or 3-byte form);
+    :class:`_Short` when ``data`` stops inside one — the one walker both the parser and
+    :func:`ndef_end` use."""
     i = 0
     while i < len(data):
         kind = data[i]
@@ -221,25 +225,51 @@ def _find(data: bytes, type_: bytes) -> tuple[int, FloorTag]:
             i += 1
             continue
         if kind == TLV_TERMINATOR:
-            break
+            yield kind, i + 1, 0
+            return
         if i + 2 > len(data):
-            raise FrameError(f"TLV {kind:02x} at byte {i} truncated")
+            raise _Short(f"TLV {kind:02x} at byte {i} truncated")
         length, value = data[i + 1], i + 2
         if length == 0xFF:
             if i + 4 > len(data):
-                raise FrameError(f"TLV {kind:02x} at byte {i} truncated")
+                raise _Short(f"TLV {kind:02x} at byte {i} truncated")
             length, value = int.from_bytes(data[i + 2:i + 4], "big"), i + 4
-        if value + length > len(data):
-            raise FrameError(f"TLV {kind:02x} at byte {i} of {length} bytes truncated")
-        if kind == TLV_NDEF and length:
-            seen_ndef = True
-            for tnf, rtype, start, size in _records(data[value:value + length], value):
-                if tnf == TNF_EXTERNAL and rtype.lower() == wanted:
-                    return start, parse_payload(data[start:start + size])
-        elif kind == TLV_NDEF:
-            seen_ndef = True
-        # Lock-Control, Memory-Control, proprietary and unknown TLVs are skipped
+        yield kind, value, length
         i = value + length
+
+
+def ndef_end(data: bytes) -> int | None:
+    """Bytes of memory (from page 4) needed to hold the whole NDEF TLV (or up to the
+    terminator when it comes first); None when ``data`` stops before that is known — how
+    a reader knows whether to READ more pages."""
+    try:
+        for kind, value, length in _tlvs(bytes(data)):
+            if kind in (TLV_NDEF, TLV_TERMINATOR):
+                return value + length
+    except _Short:
+        pass
+    return None
+
+
+def _find(data: bytes, type_: bytes) -> tuple[int, FloorTag]:
+    """(offset of the payload in ``data``, the tag) of the first matching record."""
+    data = bytes(data)
+    wanted = bytes(type_).lower()
+    seen_ndef = False
+    try:
+        for kind, value, length in _tlvs(data):
+            if value + length > len(data):
+                raise FrameError(f"TLV {kind:02x} of {length} bytes at byte {value} "
+                                 "truncated")
+            if kind != TLV_NDEF:
+                continue  # Lock-Control, Memory-Control, proprietary and unknown TLVs
+            seen_ndef = True
+            if length:
+                for tnf, rtype, start, size in _records(data[value:value + length], value):
+                    if tnf == TNF_EXTERNAL and rtype.lower() == wanted:
+                        return start, parse_payload(data[start:start + size])
+    except _Short as e:
+        raise FrameError(str(e)) from None
     if not seen_ndef:
         raise FrameError("no NDEF TLV in the tag's memory")
     raise FrameError(f"no external record of type {bytes(type_)!r}")

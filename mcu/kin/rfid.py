@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 from wires import floortag, pn532
 from wires.base import FrameError
-from wires.floortag import FloorTag, parse_user_memory
+from wires.floortag import FloorTag, ndef_end, parse_user_memory
 
 #: HSU wake-up: 55 55 and fourteen 00 (libnfc's ``pn532_uart_wakeup``); the PN532 does not
 #: answer it. SAMConfiguration (normal mode) then takes it out of its power-on LowVbat state.
@@ -56,35 +56,6 @@ SAM_PARAMS = b"\x01\x14\x01"       # mode 1 normal, timeout 0x14 × 50 ms, IRQ u
 BR_TY_106A = 0x00                   # InListPassiveTarget: 106 kbps type A (NTAG21x)
 FIRST_USER_PAGE = 4                 # NTAG21x: user memory (the TLVs) starts at page 4
 READ_BYTES = 16                     # one READ returns 4 pages
-TLV_NULL, TLV_NDEF, TLV_TERMINATOR = 0x00, 0x03, 0xFE
-
-
-def ndef_end(memory: bytes) -> int | None:
-    """Bytes of user memory (from page 4) needed to hold the NDEF TLV, walking the TLV
-    chain (00 NULL: one byte; FE terminator: the end; others: T, L or FF L1 L0, V).
-
-    The offset just past the NDEF TLV's value; the terminator's end if it comes first;
-    None when ``memory`` stops before the NDEF TLV's length is known."""
-    i = 0
-    while i < len(memory):
-        t = memory[i]
-        if t == TLV_NULL:
-            i += 1
-            continue
-        if t == TLV_TERMINATOR:
-            return i + 1
-        if i + 1 >= len(memory):
-            return None
-        length, head = memory[i + 1], 2
-        if length == 0xFF:
-            if i + 3 >= len(memory):
-                return None
-            length, head = int.from_bytes(memory[i + 2:i + 4], "big"), 4
-        end = i + head + length
-        if t == TLV_NDEF:
-            return end
-        i = end
-    return None
 
 
 @dataclass(frozen=True)
@@ -332,4 +303,4 @@ class TagReader:
             self._list(now)
 
 
-__all__ = ["WAKE_UP", "ndef_end", "ReaderSettings", "TagRead", "ReaderStats", "TagReader"]
+__all__ = ["WAKE_UP", "ReaderSettings", "TagRead", "ReaderStats", "TagReader"]
