@@ -12,6 +12,11 @@ Frames: SIP odometry starts at (0, 0, 0) where the robot was switched on; ``star
 point's pose on the map, so queries and targets are in map coordinates and HEAD set-points
 are turned back into the odometry frame before they are sent.
 
+Localization aids, when their lines are given: the ultrasonic receiver board
+(:meth:`KinematicCore.beacon_bytes`, thesis 3.5.1) and one PN532 floor-tag reader per side
+(:meth:`KinematicCore.rfid_bytes`, 3.5.2); ``localization`` chooses the pose the robot
+navigates by, and the ``tags-*`` modes steer by the tags (5.3.2).
+
 The core reads no clock: every entry point takes ``now``. The same object runs in the
 program (:mod:`mcu.kinematic`) on real ports and in the virtual rig (:mod:`bench.rig`).
 """
