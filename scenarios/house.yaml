@@ -9,6 +9,7 @@ server: {sigma: 600, aperture: 380, scale: 150}
 kinematic: {mode: trail, sync_step: 0.2}
 goals: [[5000, 3500, 45]]
 timeout: 150
+short: true
 expect:
   reached: true
-  contacts: {max: 1}
+  contacts: 0

@@ -37,12 +37,12 @@ def _problems(text: str, tmp_path: Path, name: str = "sc.yaml") -> list:
 
 # --- the short scenarios, run ---------------------------------------------------------
 
-def test_the_short_scenarios_are_the_three_expected():
+def test_the_short_scenarios_are_the_four_expected():
     short = [n for n in names() if load_scenario(find(n)).short]
-    assert short == ["obstacle", "right_angle", "straight"]
+    assert short == ["house", "obstacle", "right_angle", "straight"]
 
 
-@pytest.mark.parametrize("name", ["straight", "right_angle", "obstacle"])
+@pytest.mark.parametrize("name", ["straight", "right_angle", "obstacle", "house"])
 def test_a_short_scenario_meets_its_expectations(name, tmp_path):
     outcome = run(load_scenario(find(name)), out_dir=str(tmp_path))
     m = outcome.metrics
@@ -52,7 +52,7 @@ def test_a_short_scenario_meets_its_expectations(name, tmp_path):
     assert m["goals_reached"] == m["goals"] == 1
     if name == "straight":
         assert m["rms_xte_mm"] < 100
-    if name == "obstacle":
+    if name in ("obstacle", "house"):  # the box; the visitor in the corridor
         assert m["obstacles"] >= 1 and m["rebounds"] >= 1
     assert outcome.png == str(tmp_path / f"{name}.png")
     with open(outcome.png, "rb") as f:
