@@ -91,15 +91,16 @@ def test_a_frame_for_the_robot_strobes_each_beacon_and_the_board_reports(bench_p
     # dt = guard 5 ms + 0 · spacing + beacon latency 0.05 ms + flight + tREC; the flight to
     # microphone A (100 mm left of the centre) is sqrt(3430² + 100²) = 3431.46 mm at
     # 343.42 m/s = 9.992 ms; tREC = tDP 11 ms + tGTP 19.046 ms = 30.046 ms -> 45.09 ms
-    # On the real-time bench the base station and the board hear the radio on two lanes
-    # whose deliveries the host schedules a few ms apart: ±5 ms here; the exact figure is
-    # checked on the virtual rig below.
+    # On the real-time bench the host's timers fire late, never early, and the base
+    # station and the board hear the radio on two lanes the host schedules apart: a few
+    # ms either way, tens of ms late on a loaded machine. The exact figures are checked on
+    # the virtual rig (test_detection_times_are_exact_on_the_virtual_rig).
     assert ahead.dt_valid and ahead.itd_valid
-    assert ahead.dt_us == pytest.approx(45088, abs=5000)
+    assert 45088 - 5000 <= ahead.dt_us <= 45088 + 30000
     assert abs(ahead.itd_us) <= 10  # straight ahead: both microphones together
     # beacon 2 at (0, 2500), 90° to the left: beyond the microphones' ±90°? exactly at 90°
     # it is still heard; its FIRE ends 150 ms later; A is 2400 mm away: 6.989 ms
-    assert left.dt_us == pytest.approx(5000 + 150000 + 50 + 6989 + 30046, abs=5000)
+    assert 192085 - 5000 <= left.dt_us <= 192085 + 30000  # 5 + 150 + 0.05 + 6.99 + 30.05 ms
     assert left.itd_us == pytest.approx(582, abs=15)  # a / c = 200 / 343.42 mm/ms
     status = tp.panel.device_status()
     assert status["radio.base"]["cycles"] == 1 and status["radio.base"]["fires"] == 2
