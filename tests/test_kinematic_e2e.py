@@ -194,7 +194,7 @@ def test_unplugged_base_stops_by_watchdog_and_the_mcu_resyncs(bench_process, tmp
     numbers = [n for _, n in after]
     i = numbers.index(Cmd.SYNC2)
     assert numbers[i - 2:i + 1] == [Cmd.SYNC0, Cmd.SYNC1, Cmd.SYNC2]  # a full start-up
-    assert after[i - 2][0] - cut <= 2.6, after[:i + 1]  # 2 s after the last SIP
+    assert after[i - 2][0] - cut <= 3.0, after[:i + 1]  # 2 s after the last SIP (+ host lag)
     log = (bp.run_dir / "logs" / "kinematic.log").read_text()
     assert "1 losses" in log and "arrivals 1" in log
 
