@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from bench.errors import Problem, ProblemsError
-from emulators.world import COORD_LIMIT, Person, World
+from emulators.world import COORD_LIMIT, Person, World, _describe
 
 ACTIONS = ("set", "walk", "say")
 EVENT_FIELDS: Mapping[str, tuple[str, ...]] = {
@@ -72,17 +72,6 @@ class _Checker:
     def raise_if_any(self) -> None:
         if self.problems:
             raise ScenarioError(sorted(self.problems, key=lambda p: p.line or 0))
-
-
-def _describe(v: Any) -> str:
-    if isinstance(v, Mapping):
-        return "a mapping"
-    if isinstance(v, (list, tuple)):
-        return "a list"
-    if v is None or isinstance(v, bool):
-        return {None: "null", True: "true", False: "false"}[v]
-    text = repr(v)
-    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def _is_number(v: Any) -> bool:

@@ -14,12 +14,12 @@ import serial
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from bench.clock import VirtualClock
 from bench.experiment.beacons import accuracy, drift
 from emulators.dtmf_beacons import BeaconBus
 from emulators.world import World
 from tests.conftest import ROOT
 from wires import dtmf, radio
-from wires.base import NEED_DATA
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -150,31 +150,33 @@ def test_frames_not_for_the_robot_strobe_nothing(bench_panel):
 
 # --- bad strobe frames --------------------------------------------------------------------
 
-def bus() -> tuple[BeaconBus, list[bytes]]:
+def bus() -> tuple[BeaconBus, list[bytes], VirtualClock]:
+    """The beacon bus with beacon 1 (key 5), what it writes, and its clock."""
     world = World.from_config({"beacons": [{"name": "b1", "key": "5", "at": [1000, 0]}],
                                "robots": {}})
     device = BeaconBus({}, world)
+    clock = VirtualClock()
+    written: list[bytes] = []
 
     class Port:
         name = "test"
-        written: list[bytes] = []
 
         def write(self, data: bytes) -> None:
-            self.written.append(data)
+            written.append(data)
 
-    port = Port()
-    device.attach(port, None)  # type: ignore[arg-type]
-    return device, port.written
+    device.attach(Port(), clock)  # type: ignore[arg-type]
+    return device, written, clock
 
 
 def test_bad_strobe_frames_are_counted_and_never_answered():
-    device, written = bus()
+    device, written, clock = bus()
     # a FIRE with a broken CRC (6C is right), a broadcast FIRE (CRC right: invalid), an
     # unknown command 0x09 with a right CRC, a PING for address 7 (nobody)
     device.receive(bytes.fromhex("A5 01 01 02 64 07 00"))
     device.receive(dtmf.encode(dtmf.StrobeRequest(0, dtmf.FIRE, b"\x64\x07"), strict=False))
     device.receive(dtmf.encode(dtmf.StrobeRequest(1, 0x09, b""), strict=False))
     device.receive(dtmf.encode(dtmf.ping(7)))
+    clock.run_until(1.0)
     assert device.decoder.stats.errors == 1
     assert device.stats["invalid"] == 2 and device.stats["not_mine"] == 1
     assert device.stats["fires"] == 0 and written == []
@@ -183,11 +185,17 @@ def test_bad_strobe_frames_are_counted_and_never_answered():
 @settings(max_examples=150, deadline=None)
 @given(st.binary(max_size=200))
 def test_fuzzed_strobe_bytes_never_crash_the_beacons(data):
-    device, _ = bus()
+    device, written, clock = bus()
     device.receive(data)
-    device.receive(dtmf.encode(dtmf.ping(1)))  # and a good frame after them still counts
-    assert device.stats["pings"] + device.stats["invalid"] >= 0
-    assert device.decoder.next_frame() is NEED_DATA
+    device.receive(dtmf.encode(dtmf.ping(1)))  # a good frame after the noise
+    clock.run_until(1.0)
+    # every PING or SET it decoded got one well-formed reply, and nothing else went out
+    replies = dtmf.StrobeDecoder()
+    replies.feed(b"".join(written))
+    frames = list(replies.frames())
+    assert replies.stats.errors == 0
+    assert all(isinstance(f, dtmf.StrobeReply) for f in frames)
+    assert len(frames) == device.stats["pings"] + device.stats["sets"]
 
 
 # --- localization figures -----------------------------------------------------------------

@@ -31,7 +31,7 @@ def test_default_bench_runs_the_doorbell_story_to_the_door(tmp_path):
     # reported here; the same run on the virtual rig, where it is deterministic, must be
     # free of them (scenarios/house.yaml, tests/test_experiments.py).
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())["summary"]
-    assert summary["reached"] and summary["contacts"] >= 0 and summary["distance_mm"] > 9000
+    assert summary["reached"] and "contacts" in summary and summary["distance_mm"] > 9000
     assert (tmp_path / "run" / "trajectory.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     decision = (tmp_path / "run" / "logs" / "decision.log").read_text()
     assert "move: target x=5000 y=3500 heading=45" in decision

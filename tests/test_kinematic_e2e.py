@@ -128,21 +128,27 @@ def test_go_to_goal_around_one_obstacle(bench_process, tmp_path):
     log = (bp.run_dir / "logs" / "kinematic.log").read_text()
     assert "stalls 0" in log and "arrivals 1" in log
     speeds, commands = base_traffic(bp.run_dir)
-    # no bumper ever pressed, no stall: every SIP's stall/bumper word is zero
-    assert any(c.number == Cmd.VEL2 for _, c in commands)
+    assert any(c.number == Cmd.VEL2 for _, c in commands)  # it drove by VEL2
+
+
+def corridor_run(bench_process, tmp_path, start_x: int, goal_x: int, mode: str,
+                 server: bool = False):
+    """A bench with a 12 m corridor; the robot at (start_x, 0), sent to (goal_x, 0)."""
+    world = f"""  room: {{width: 12000, height: 4000}}
+  robots:
+    robot: {{body: p3dx, pose: [{start_x}, 0, 0]}}"""
+    bp = bench_process(wiring(tmp_path, world, f"""  at: [{goal_x}, 0]
+  within: 300
+  timeout: 90
+  radio: radio""", mode, server=server, start=f"{start_x},0,0"))
+    bp.wait_for("bench up")
+    time.sleep(2.0)  # the MCU's start-up (5 steps, ≤ 0.2 s each); a goal before it is lost
+    send_target(bp.run_dir, goal_x, 0)
+    return bp
 
 
 def test_server_down_is_a_safe_stop_and_replies_resume(bench_process, tmp_path):
-    world = """  room: {width: 12000, height: 4000}
-  robots:
-    robot: {body: p3dx, pose: [-4500, 0, 0]}"""
-    bp = bench_process(wiring(tmp_path, world, """  at: [4300, 0]
-  within: 300
-  timeout: 90
-  radio: radio""", "trail", server=True, start="-4500,0,0"))
-    bp.wait_for("bench up")
-    time.sleep(2.0)
-    send_target(bp.run_dir, 4300, 0)
+    bp = corridor_run(bench_process, tmp_path, -4500, 4300, "trail", server=True)
     bp.wait_for("drive (3)", timeout=20)
     bp.wait_for("300 mm/s", timeout=20)
     pid = request(str(bp.run_dir), {"op": "status"})["programs"]["pheromone-server"]["pid"]
@@ -165,16 +171,7 @@ def test_server_down_is_a_safe_stop_and_replies_resume(bench_process, tmp_path):
 
 
 def test_unplugged_base_stops_by_watchdog_and_the_mcu_resyncs(bench_process, tmp_path):
-    world = """  room: {width: 12000, height: 4000}
-  robots:
-    robot: {body: p3dx, pose: [-4000, 0, 0]}"""
-    bp = bench_process(wiring(tmp_path, world, """  at: [3000, 0]
-  within: 300
-  timeout: 90
-  radio: radio""", "goal", start="-4000,0,0"))
-    bp.wait_for("bench up")
-    time.sleep(2.0)
-    send_target(bp.run_dir, 3000, 0)
+    bp = corridor_run(bench_process, tmp_path, -4000, 3000, "goal")
     bp.wait_for("300 mm/s", timeout=20)
     cut = time.monotonic()
     request(str(bp.run_dir), {"op": "unplug", "wire": "base", "seconds": 3.0})
