@@ -26,11 +26,11 @@ from mcu.kin.config import KinConfig
 from mcu.kin.core import KinematicCore
 from mcu.localization import BeaconMap
 from wires import radio
+from wires.base import BITS_PER_BYTE
 from wires.dle import DleDecoder
 from wires.dtmf import RX_BAUD, STROBE_BAUD
 from wires.pn532 import HSU_BAUD
 
-BITS_PER_BYTE = 10  # 8N1
 
 
 class Pipe:
@@ -66,7 +66,8 @@ class Sample:
     th: float
     state: int
     contact: bool
-    est_x: float = math.nan   # the pose the MCU navigates by (odometry or fused)
+    est_x: float = math.nan   # the pose the MCU navigates by (odometry or fused), carried
+                              # on from its SIP to t by the wheel speeds (core.ahead)
     est_y: float = math.nan
     odo_x: float = math.nan   # odometry alone, on the map
     odo_y: float = math.nan
@@ -106,7 +107,8 @@ class Rig:
         self.readers: dict = {}
         to_reader = {side: self._reader_line(side) for side in self.rfid}
         self.core = KinematicCore(self.config, self._to_pioneer, self._to_radio,
-                                  self.beacon_map, {s: p.write for s, p in to_reader.items()})
+                                  self.beacon_map, {s: p.write for s, p in to_reader.items()},
+                                  self.baud)
         for side in self.rfid:
             back = Pipe(c, HSU_BAUD, lambda d, side=side: self.core.rfid_bytes(side, d, c.now()))
             self.readers[side].attach(back, c)
@@ -195,10 +197,11 @@ class Rig:
         self.clock.call_later(self.config.tick, self._tick)
 
     def _sample(self) -> None:
-        s, est, odo = self.truth, self.core.pose, self.core.odometry_pose
-        self.samples.append(Sample(self.clock.now(), s.pose.x, s.pose.y, s.pose.th,
-                                   self.core.nav.state, bool(s.contact), est.x, est.y,
-                                   odo.x, odo.y))
+        s, now = self.truth, self.clock.now()
+        est = self.core.ahead(self.core.pose, now)
+        odo = self.core.ahead(self.core.odometry_pose, now)
+        self.samples.append(Sample(now, s.pose.x, s.pose.y, s.pose.th, self.core.nav.state,
+                                   bool(s.contact), *est, *odo))
         self.clock.call_later(self.sample_every, self._sample)
 
     @property

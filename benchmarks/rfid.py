@@ -37,12 +37,13 @@ from common import cpu_seconds  # noqa: F401,E402  (puts the project on sys.path
 
 from bench.clock import VirtualClock  # noqa: E402
 from bench.experiment import rfid as exp  # noqa: E402
-from bench.rig import BITS_PER_BYTE, Pipe  # noqa: E402
+from bench.rig import Pipe  # noqa: E402
 from emulators.physics import Pose  # noqa: E402
 from emulators.rfid_reader import Pn532Device  # noqa: E402
 from emulators.world import World  # noqa: E402
 from mcu.kin.config import KinConfig  # noqa: E402
 from mcu.kin.rfid import TagReader  # noqa: E402
+from wires.base import BITS_PER_BYTE  # noqa: E402
 from wires.pn532 import HSU_BAUD  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -204,12 +205,15 @@ def cpu_table(seconds: float, busy: ReaderRun) -> list[str]:
 
 def localization_table() -> list[str]:
     d = exp.localization(laps=3)
+    onto = exp.localization(laps=3, rfid_field=0.0)
     rows = [("pose", "laps", "robot s", "driven m", "max error mm", "final error mm",
-             "resets", "final / baseline"),
-            ("localization: tags", "3", f"{d.robot_s:.0f}", f"{d.distance_mm / 1000:.1f}",
-             f"{d.tags_max_mm:.0f}", f"{d.tags_final_mm:.0f}", str(d.resets),
-             ratio(d.tags_final_mm, d.odometry_final_mm)),
-            ("odometry alone (baseline)", "3", f"{d.robot_s:.0f}",
+             "resets", "final / baseline")]
+    for name, r in (("localization: tags (rfid_field 30)", d),
+                    ("tags, reset onto the tag (rfid_field 0)", onto)):
+        rows.append((name, "3", f"{r.robot_s:.0f}", f"{r.distance_mm / 1000:.1f}",
+                     f"{r.tags_max_mm:.0f}", f"{r.tags_final_mm:.0f}", str(r.resets),
+                     ratio(r.tags_final_mm, r.odometry_final_mm)))
+    rows += [("odometry alone (baseline)", "3", f"{d.robot_s:.0f}",
              f"{d.distance_mm / 1000:.1f}", f"{d.odometry_max_mm:.0f}",
              f"{d.odometry_final_mm:.0f}", "-", "1.00x")]
     lines = render(rows)

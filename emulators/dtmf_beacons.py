@@ -78,7 +78,7 @@ class BaseStation(Device):
         o = self.options
         if not 0 <= int(o["rid"]) <= 255:
             raise ValueError(f"dtmf_base: rid {o['rid']!r} outside 0..255")
-        fire_time = dtmf.FIRE_FRAME_BYTES * 10 / dtmf.STROBE_BAUD
+        fire_time = dtmf.FIRE_FRAME_SECONDS
         if not float(o["guard"]) >= fire_time:
             raise ValueError(f"dtmf_base: guard must be >= {fire_time:.4f} s (one FIRE "
                              f"frame at {dtmf.STROBE_BAUD} baud)")

@@ -233,7 +233,7 @@ def main(argv: list[str] | None = None) -> int:
             line.close()
         return 1
     core = KinematicCore(config, pioneer.write, radio_line.write, beacon_map,
-                         {side: line.write for side, line in readers.items()})
+                         {side: line.write for side, line in readers.items()}, args.baud)
     feeds: list[tuple[Line, Callable[[bytes, float], None]]] = [
         (pioneer, core.pioneer_bytes), (radio_line, core.radio_bytes)]
     if beacons is not None:

@@ -482,6 +482,17 @@ class BeaconLocalizer:
 DEFAULT_READER_OFFSETS: Mapping[str, Point] = {"left": (0.0, 150.0), "right": (0.0, -150.0)}
 
 
+@dataclass(frozen=True)
+class Motion:
+    """The robot's motion at a tag read: ``v`` (mm/s, forward), ``omega`` (rad/s, left
+    turn) and ``age`` (s from the pose the estimate was last predicted to, the last SIP's,
+    to the read; negative if that pose is newer than the read)."""
+
+    v: float = 0.0
+    omega: float = 0.0
+    age: float = 0.0
+
+
 def _default_offsets() -> dict[str, Point]:
     return dict(DEFAULT_READER_OFFSETS)
 
@@ -506,6 +517,7 @@ class TagLocalizer:
 
     reader_offsets: Mapping[str, Point] = field(default_factory=_default_offsets)
     start: tuple[float, float, float] | None = None
+    field_radius: float = 0.0
     resets: int = 0
     no_heading: int = 0
     _est: tuple[float, float, float] | None = field(default=None, repr=False)
@@ -545,21 +557,57 @@ class TagLocalizer:
         c, s = math.cos(heading), math.sin(heading)
         return tag_xy[0] - (c * dx - s * dy), tag_xy[1] - (s * dx + c * dy)
 
-    def update(self, side: str, tag: FloorTag,
-               compass_heading_rad: float | None) -> Point | None:
+    def update(self, side: str, tag: FloorTag, compass_heading_rad: float | None,
+               motion: Motion | None = None) -> Point | None:
         """Reset the estimate from ``tag`` (anything with ``x``, ``y`` in mm) read by the
-        reader on ``side``; returns the robot's centre, or None if there was no heading."""
+        reader on ``side``; returns the robot's centre at the read, or None if there was no
+        heading. ``compass_heading_rad`` is the heading at the read; ``motion`` the robot's
+        speed and how long before the read the pose of the last :meth:`predict` was taken
+        (:class:`Motion`): the estimate is kept as of that pose, so the next increment
+        starts from the right place (without it, the read is taken as of that pose)."""
         if side not in self.reader_offsets:
             raise KeyError(f"no reader offset for side {side!r} "
                            f"(known: {', '.join(self.reader_offsets)})")
+        m = motion or Motion()
         if compass_heading_rad is None:
             if self._est is None:
                 self.no_heading += 1
                 return None
-            heading = self._est[2]
+            heading = _wrap(self._est[2] + m.omega * m.age)
         else:
             heading = _wrap(float(compass_heading_rad))
         cx, cy = self.centre(side, (float(tag.x), float(tag.y)), heading)
-        self._est = (cx, cy, heading)
+        if self.field_radius > 0 and self._est is not None:
+            cx, cy = self._in_field(side, (float(tag.x), float(tag.y)), heading, m)
+        # back to the pose the next increment starts from: undo the motion over ``age``
+        mid = heading - m.omega * m.age / 2
+        self._est = (cx - m.v * m.age * math.cos(mid), cy - m.v * m.age * math.sin(mid),
+                     _wrap(heading - m.omega * m.age))
         self.resets += 1
         return cx, cy
+
+    def _in_field(self, side: str, tag_xy: Point, heading: float, m: Motion) -> Point:
+        """The centre at the read when the antenna is put where the field says it is, not
+        on the tag: the first read of a passage comes as the antenna enters the field's
+        disc (radius ``field_radius``), so the antenna is on the disc's edge, on the side
+        it came from; across its path it keeps the estimate's offset (clipped to the
+        disc). Standing still (antenna speed < 1 mm/s), the estimate's antenna is only
+        pulled into the disc."""
+        r = self.field_radius
+        dx, dy = self.reader_offsets[side]
+        c, s = math.cos(heading), math.sin(heading)
+        ex, ey, eh = self._est
+        ex, ey = ex + m.v * m.age * math.cos(eh), ey + m.v * m.age * math.sin(eh)
+        off = (c * dx - s * dy, s * dx + c * dy)          # the antenna from the centre
+        px, py = ex + off[0] - tag_xy[0], ey + off[1] - tag_xy[1]   # antenna from the tag
+        ux, uy = m.v * c - m.omega * off[1], m.v * s + m.omega * off[0]  # antenna velocity
+        speed = math.hypot(ux, uy)
+        if speed < 1.0:
+            k = min(1.0, r / max(math.hypot(px, py), 1e-9))
+            ax, ay = px * k, py * k
+        else:
+            ux, uy = ux / speed, uy / speed
+            across = max(-r, min(r, -uy * px + ux * py))
+            back = -math.sqrt(r * r - across * across)
+            ax, ay = back * ux - across * uy, back * uy + across * ux
+        return tag_xy[0] + ax - off[0], tag_xy[1] + ay - off[1]

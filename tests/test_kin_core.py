@@ -426,3 +426,22 @@ def test_status() -> None:
 def test_pose_type() -> None:
     rig = Rig()
     assert rig.core.pose == MapPose(0.0, 0.0, 0)
+
+
+# A 25-byte SIP (x 100, vel 300/300 mm/s): FA FB 16, 0x16 = 22 bytes of count = 25 in all
+SIP_300 = bytes.fromhex("FA FB 16 32 64 00 00 00 00 00 2C 01 2C 01"
+                        "00 00 00 00 00 00 00 00 00 34 BC")
+
+
+def test_sip_age_is_its_wire_time_and_the_pose_is_carried_to_now() -> None:
+    rig = Rig(start=START)
+    rig.up()
+    rig.core.pioneer_bytes(SIP_300, 2.25)
+    assert rig.core.link.sip_bytes == 25
+    # 25 bytes x 10 bits / 9600 baud = 26.04 ms on the wire: the pose is of 2.25 - 0.02604;
+    # at 2.35 it is 0.12604 s old: 300 mm/s x 0.12604 s = 37.81 mm along the map's +y
+    # (odometry heading 0 + start 90 deg); x 100 in odometry is map (1000, 600)
+    x, y = rig.core.ahead(rig.core.pose, 2.35)
+    assert x == pytest.approx(1000, abs=1e-6)
+    assert y == pytest.approx(600 + 300 * (0.1 + 25 * 10 / 9600), abs=1e-6)
+    assert rig.core.ahead(rig.core.pose, 2.35) != (rig.core.pose.x, rig.core.pose.y)

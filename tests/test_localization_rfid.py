@@ -7,7 +7,8 @@ import math
 
 import pytest
 
-from mcu.localization import DEFAULT_READER_OFFSETS, BeaconLocalizer, BeaconMap, TagLocalizer
+from mcu.localization import (DEFAULT_READER_OFFSETS, BeaconLocalizer, BeaconMap, Motion,
+                              TagLocalizer)
 from wires.floortag import FloorTag
 
 pytestmark = pytest.mark.timeout(30)
@@ -105,3 +106,65 @@ def test_heading_wrapped_and_unknown_side() -> None:
     with pytest.raises(KeyError):
         loc.update("front", FloorTag(0, 0), 0.0)
     assert loc.resets == 1
+
+
+# --- the read's motion and the reader's field (docs/rfid_robot.md) ---
+
+def test_the_reset_is_kept_as_of_the_last_sip_pose() -> None:
+    # 300 mm/s along +x, the SIP's pose 0.1 s older than the read: the centre at the read
+    # is (1000, 350); the estimate is 30 mm behind it, where the next increment starts
+    loc = TagLocalizer(start=(0.0, 0.0, 0.0))
+    assert _approx(loc.update("left", FloorTag(1000, 500), 0.0, Motion(300, 0, 0.1)),
+                   (1000, 350))
+    assert _approx(loc.pose, (970, 350, 0))
+
+
+def test_a_turn_since_the_sip_is_taken_off_the_heading() -> None:
+    # turning on the spot at 1 rad/s, the read 0.1 s after the SIP's pose: heading 0.5 at
+    # the read is 0.4 at the pose; the position does not move (v 0)
+    loc = TagLocalizer(start=(0.0, 0.0, 0.0))
+    loc.update("left", FloorTag(0, 0), 0.5, Motion(0, 1.0, 0.1))
+    c, s = math.cos(0.5), math.sin(0.5)
+    assert _approx(loc.pose, (150 * s, -150 * c, 0.4))
+
+
+def test_a_sip_newer_than_the_read_moves_the_estimate_forward() -> None:
+    loc = TagLocalizer(start=(0.0, 0.0, 0.0))
+    loc.update("left", FloorTag(1000, 500), 0.0, Motion(300, 0, -0.05))
+    assert _approx(loc.pose, (1015, 350, 0))
+
+
+def test_the_field_puts_the_antenna_on_the_disc_edge_it_came_in_by() -> None:
+    # estimate (1000, 330): antenna (1000, 480), 20 mm right of the tag across the path;
+    # moving +x it entered the r 30 disc at -sqrt(30² - 20²) = -22.36 mm along
+    loc = TagLocalizer(start=(1000.0, 330.0, 0.0), field_radius=30.0)
+    x, y = loc.update("left", FloorTag(1000, 500), 0.0, Motion(300, 0, 0.0))
+    assert (x, y) == (pytest.approx(1000 - math.sqrt(500)), pytest.approx(330))
+
+
+def test_an_estimate_off_the_disc_is_clipped_to_its_side() -> None:
+    # antenna 100 mm across: clipped to 30, so it came in at the disc's side (along 0)
+    loc = TagLocalizer(start=(1000.0, 250.0, 0.0), field_radius=30.0)
+    assert _approx(loc.update("left", FloorTag(1000, 500), 0.0, Motion(300, 0, 0.0)),
+                   (1000, 320))
+
+
+def test_turning_on_the_spot_the_antenna_comes_in_sideways() -> None:
+    # v 0, 1 rad/s left: the left antenna (0, 150) moves along -x; 20 mm right of the tag,
+    # it entered at +22.36 mm in x
+    loc = TagLocalizer(start=(0.0, -170.0, 0.0), field_radius=30.0)
+    x, y = loc.update("left", FloorTag(0, 0), 0.0, Motion(0, 1.0, 0.0))
+    assert (x, y) == (pytest.approx(math.sqrt(500)), pytest.approx(-170))
+
+
+def test_standing_still_the_antenna_is_pulled_into_the_disc() -> None:
+    inside = TagLocalizer(start=(10.0, -160.0, 0.0), field_radius=30.0)
+    assert _approx(inside.update("left", FloorTag(0, 0), 0.0), (10, -160))
+    outside = TagLocalizer(start=(100.0, -150.0, 0.0), field_radius=30.0)
+    assert _approx(outside.update("left", FloorTag(0, 0), 0.0), (30, -150))
+
+
+def test_no_field_radius_is_the_thesis_reset_onto_the_tag() -> None:
+    loc = TagLocalizer(start=(1000.0, 330.0, 0.0))
+    assert _approx(loc.update("left", FloorTag(1000, 500), 0.0, Motion(300, 0, 0.0)),
+                   (1000, 350))

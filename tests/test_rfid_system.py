@@ -20,9 +20,9 @@ def test_tag_resets_hold_the_pose_over_50_m_where_odometry_drifts():
     r = localization(laps=3)            # 3 laps of a 4.2 m square: 50 m
     assert r.distance_mm > 49000
     assert r.odometry_max_mm > 1000     # the 1 % wheel error alone: metres (Fig 3.2)
-    # the 30 mm field (the tag may be anywhere in it) and the compass's 2° steps bound
-    # what a reset can do: 75 mm measured, docs/rfid.md
-    assert r.tags_max_mm < 100 and r.tags_final_mm < 60
+    # the reset puts the antenna on the edge of the 30 mm field it came in by, as of the
+    # SIP's pose (docs/rfid_robot.md): 31 mm measured; onto the tag, as printed, 48 mm
+    assert r.tags_max_mm <= 60 and r.tags_final_mm < 60      # the goal
     assert r.resets > 50
 
 

@@ -50,9 +50,11 @@ class TagDrift:
 
 
 def localization(laps: int = 3, side_mm: float = 4200.0, spacing: float = 300.0,
-                 wheel_error: float = 0.01, seed: int = 1, field_radius: float = 30.0
-                 ) -> TagDrift:
-    """A square loop (goal mode, corner after corner) over a tag grid of ``spacing``."""
+                 wheel_error: float = 0.01, seed: int = 1, field_radius: float = 30.0,
+                 rfid_field: float | None = None) -> TagDrift:
+    """A square loop (goal mode, corner after corner) over a tag grid of ``spacing``; the
+    readers' field is ``field_radius``, and the MCU assumes ``rfid_field`` (default: the
+    same; 0: the thesis's reset onto the tag)."""
     from bench.experiment.loop import drive_loop
     from bench.rig import Rig
     from mcu.kin.config import KinConfig
@@ -64,7 +66,8 @@ def localization(laps: int = 3, side_mm: float = 4200.0, spacing: float = 300.0,
         "tags": tag_entries(map_editor.build_tags(xs, ys)),
         "robots": {"robot": {"body": "p3dx", "pose": [x0, y0, 0],
                              "odometry": {"wheel_diameter_error": wheel_error}}}})
-    cfg = KinConfig(mode="goal", start=(x0, y0, 0.0), sync_step=0.2, localization="tags")
+    cfg = KinConfig(mode="goal", start=(x0, y0, 0.0), sync_step=0.2, localization="tags",
+                    rfid_field=field_radius if rfid_field is None else rfid_field)
     rig = Rig(world, cfg, None, rfid=("left", "right"), seed=seed,
               reader_options={"field_radius": field_radius})
     e = drive_loop(rig, side_mm, laps)

@@ -62,6 +62,7 @@ class KinConfig:
     beacon_gate: float = 500.0    # mm: fixes farther than this from the estimate are gated
     rfid_left: tuple[float, float] = (0.0, 150.0)    # mm, robot frame (+y left): reader
     rfid_right: tuple[float, float] = (0.0, -150.0)  # antennas at the robot's sides
+    rfid_field: float = 30.0      # mm: the readers' field radius (0: reset onto the tag)
     tag_memory: float = 1.0       # s a tag's pheromone counts as the reader's reading
     wheel_base: float = 357.14    # mm: pure pursuit's b (P3-DX: 2 / 0.0056)
     compass_gain: float = 0.2     # per SIP: how fast the tag pose's heading follows the compass
@@ -141,7 +142,8 @@ _CHECKS: Mapping[str, Callable[[Any], Any]] = {
     "beacon_map": _optional(lambda v: v if isinstance(v, str) and v else _bad_text(v)),
     "beacon_gain": _number(0.01, 1.0), "beacon_gate": _number(1.0, 100000.0),
     "rfid_left": _numbers(2, _number(-2000, 2000)), "rfid_right": _numbers(2, _number(-2000, 2000)),
-    "tag_memory": _number(0.01, 60.0), "wheel_base": _number(50.0, 2000.0),
+    "rfid_field": _number(0.0, 500.0), "tag_memory": _number(0.01, 60.0),
+    "wheel_base": _number(50.0, 2000.0),
     "compass_gain": _number(0.0, 1.0),
 }
 _FUZZY_KEYS = tuple(f.name for f in fields(FuzzyParams))

@@ -31,11 +31,11 @@ from mcu.kin.config import KinConfig
 from mcu.kin.link import ArcosLink, LinkSettings
 from mcu.kin.navigator import IDLE, Action, MapPose, Navigator
 from mcu.kin.rfid import TagRead, TagReader
-from mcu.localization import BeaconLocalizer, BeaconMap, TagLocalizer
+from mcu.localization import BeaconLocalizer, BeaconMap, Motion, TagLocalizer
 from mcu.localization import Detection as Fix
 from wires import radio
 from wires.arcos import Cmd, vel2_arg
-from wires.base import FrameError
+from wires.base import BITS_PER_BYTE, FrameError
 from wires.dle import DleDecoder
 from wires.dtmf import DETECTION_BYTES, RX_BAUD, DetectionDecoder
 
@@ -62,8 +62,10 @@ def _signed_units(byte: int) -> int:
 class KinematicCore:
     def __init__(self, config: KinConfig, send_pioneer: Callable[[bytes], None],
                  send_radio: Callable[[bytes], None], beacon_map: BeaconMap | None = None,
-                 send_rfid: Mapping[str, Callable[[bytes], None]] | None = None) -> None:
+                 send_rfid: Mapping[str, Callable[[bytes], None]] | None = None,
+                 pioneer_baud: int = 9600) -> None:
         self.config = config
+        self.pioneer_baud = pioneer_baud
         self.link = ArcosLink(send_pioneer, LinkSettings(config.sync_step, config.heartbeat,
                                                          config.sip_timeout))
         self.nav = Navigator(config)
@@ -91,7 +93,8 @@ class KinematicCore:
         # floor RFID tags (thesis 3.5.2, 5.3.2): one PN532 per side
         self.readers = {side: TagReader(send, side) for side, send in (send_rfid or {}).items()}
         self.tags = TagLocalizer({"left": config.rfid_left, "right": config.rfid_right},
-                                 (sx, sy, math.radians(sth))) if self.readers else None
+                                 (sx, sy, math.radians(sth)), config.rfid_field
+                                 ) if self.readers else None
         self.last_tag: dict[str, tuple[float, TagRead]] = {}  # side -> (time, read)
         self.look: tuple[float, float] | None = None          # the last tag's look-ahead
 
@@ -118,16 +121,45 @@ class KinematicCore:
         """Map heading minus the odometry's, degrees: HEAD set-points go out in the latter."""
         return (self.pose.heading - self.link.robot.heading) % 360
 
+    def _sip_pose_time(self) -> float | None:
+        """When the last SIP's pose was taken: its arrival less its time on the wire (a
+        53-byte SIP is 55 ms old at 9600 baud, 17 mm at 300 mm/s)."""
+        last = self.link.last_sip
+        if last is None:
+            return None
+        return last - self.link.sip_bytes * BITS_PER_BYTE / self.pioneer_baud
+
+    def ahead(self, pose: MapPose, now: float) -> tuple[float, float]:
+        """``pose`` (one of the last SIP's) carried on to ``now`` by the wheel speeds: where
+        the robot is now by what the MCU knows, for comparing with the truth at ``now``."""
+        taken = self._sip_pose_time()
+        if taken is None:
+            return pose.x, pose.y
+        r, dt = self.link.robot, max(0.0, now - taken)
+        h = math.radians(pose.heading) + self._turn_rate() * dt / 2
+        step = (r.left_vel + r.right_vel) / 2 * dt
+        return pose.x + step * math.cos(h), pose.y + step * math.sin(h)
+
+    def _turn_rate(self) -> float:
+        r = self.link.robot
+        return (r.right_vel - r.left_vel) / self.config.wheel_base  # rad/s
+
     def _compass(self, now: float | None = None) -> float:
         """The heading for a fix (eq. 3.16, 3.5.2), radians: the compass, else odometry —
-        both as of the last SIP; with ``now``, carried on by the wheels' turn rate since
-        (a robot turning at 100°/s is 10° past a SIP 100 ms old)."""
+        both as of the last SIP's pose; with ``now``, carried on by the wheels' turn rate
+        since (a robot turning at 100°/s is 10° past a pose 100 ms old)."""
         r = self.link.robot
         deg = self.odometry_pose.heading if r.compass is None else r.compass
-        if now is not None and self.link.last_sip is not None:
-            omega = (r.right_vel - r.left_vel) / self.config.wheel_base  # rad/s
-            deg += math.degrees(omega * max(0.0, now - self.link.last_sip))
+        taken = self._sip_pose_time()
+        if now is not None and taken is not None:
+            deg += math.degrees(self._turn_rate() * max(0.0, now - taken))
         return math.radians(deg)
+
+    def _motion(self, t: float) -> Motion:
+        """The robot's motion for a tag read at ``t`` (:class:`mcu.localization.Motion`)."""
+        r, taken = self.link.robot, self._sip_pose_time()
+        age = 0.0 if taken is None else t - taken
+        return Motion((r.left_vel + r.right_vel) / 2, self._turn_rate(), age)
 
     # --- bytes in ---
     def pioneer_bytes(self, data: bytes, now: float) -> None:
@@ -149,7 +181,8 @@ class KinematicCore:
             if read.tag.look is not None:
                 self.look = read.tag.look
             if self.tags is not None:
-                self.tags.update(side, read.tag, self._compass(now))
+                self.tags.update(side, read.tag, self._compass(read.t),
+                                 self._motion(read.t))
         reader.reads.clear()
 
     def tag_reading(self, now: float) -> tuple[int, int]:
@@ -173,7 +206,7 @@ class KinematicCore:
             if det.dt_valid:
                 dt = det.dt_us * 1e-6
             elif self._radio_frame_end is not None:
-                dt = now - self._radio_frame_end - DETECTION_BYTES * 10 / RX_BAUD
+                dt = now - self._radio_frame_end - DETECTION_BYTES * BITS_PER_BYTE / RX_BAUD
             else:
                 continue
             self.localizer.update(Fix(det.key, dt, det.itd_us * 1e-6), self._compass())

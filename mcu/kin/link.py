@@ -24,7 +24,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from wires.arcos import Cmd, Packet, PacketDecoder, encode_command
+from wires.arcos import HEADER, MIN_COUNT, Cmd, Packet, PacketDecoder, encode_command
 from wires.arcos_server import Sip, SyncReply, decode_server
 from wires.base import FrameError
 
@@ -112,6 +112,7 @@ class ArcosLink:
         self._last_sip = 0.0
         self._next_pulse = 0.0
         self._answered = False
+        self.sip_bytes = 0      # length of the last SIP on the wire (its pose's age)
 
     @property
     def last_sip(self) -> float | None:
@@ -164,6 +165,7 @@ class ArcosLink:
                 continue
             if isinstance(item, Sip):
                 sips += 1
+                self.sip_bytes = len(HEADER) + 1 + MIN_COUNT + len(packet.payload)
                 self._on_sip(item, now)
             else:
                 self._on_other(item, now)
