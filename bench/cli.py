@@ -11,7 +11,9 @@ import sys
 import yaml
 
 from bench.clock import MonotonicClock
+from bench.conformance import runner as conformance
 from bench.config import Wiring
+from bench.conformance.table import TableError
 from bench.control import FAULT_FIELDS, request
 from bench.errors import BenchError
 from bench.experiment.spec import SpecError
@@ -253,6 +255,9 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("what", choices=ROBOT_COMMANDS)
     _radio_options(rb)
     rb.set_defaults(func=cmd_robot)
+    cf = sub.add_parser("conformance", help="run a wire's conformance cases against a port")
+    conformance.add_arguments(cf)
+    cf.set_defaults(func=conformance.main)
     return p
 
 
@@ -260,7 +265,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (WiringError, WorldError, ScenarioError, GoalError, SpecError, ConfigError) as e:
+    except (WiringError, WorldError, ScenarioError, GoalError, SpecError, ConfigError,
+            TableError) as e:
         print(e, file=sys.stderr)
         return 2
     except BenchError as e:

@@ -1,0 +1,57 @@
+"""The conformance suites: an explicit table, one row per (wire, the role the suite plays).
+
+Each row names the module and function that build the suite from the user's options, so a
+suite's module is imported only when it runs. Adding a suite means adding its row here.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from bench.conformance.core import Suite
+
+HOST, DEVICE = "host", "device"   # the role the suite plays
+ROLES = (HOST, DEVICE)
+
+
+@dataclass(frozen=True)
+class SuiteInfo:
+    wire: str
+    role: str
+    under_test: str      # what is expected on the port
+    target: str          # "module:function" building the Suite from the options
+
+    def build(self, options: Mapping[str, Any]) -> Suite:
+        module, func = self.target.split(":")
+        factory: Callable[[Mapping[str, Any]], Suite] = getattr(
+            importlib.import_module(module), func)
+        return factory(options)
+
+
+_ROWS = [
+    SuiteInfo("pioneer", HOST, "a Pioneer base (ARCOS), MobileSim, or the emulator",
+              "bench.conformance.pioneer:host_suite"),
+    SuiteInfo("pioneer", DEVICE, "a program driving a Pioneer (the kinematic MCU)",
+              "bench.conformance.pioneer:device_suite"),
+    SuiteInfo("modbus", HOST, "MODBUS RTU I/O modules (slaves)",
+              "bench.conformance.modbus:host_suite"),
+    SuiteInfo("modbus", DEVICE, "a MODBUS RTU master (the decision MCU, mbpoll, ...)",
+              "bench.conformance.modbus:device_suite"),
+    SuiteInfo("pn532", HOST, "a PN532 reader on its UART (HSU)",
+              "bench.conformance.pn532:host_suite"),
+    SuiteInfo("pn532", DEVICE, "a PN532 client (the kinematic MCU's driver, nfcpy, ...)",
+              "bench.conformance.pn532:device_suite"),
+    SuiteInfo("radio", HOST, "the pheromone server on the radio link",
+              "bench.conformance.radio:host_suite"),
+    SuiteInfo("radio", DEVICE, "a radio client (the kinematic MCU) querying pheromones",
+              "bench.conformance.radio:device_suite"),
+    SuiteInfo("beacons", HOST, "the ultrasonic beacon bus (strobe wire); the receiver "
+              "board's line too with --set receiver=PORT",
+              "bench.conformance.beacons:host_suite"),
+]
+
+SUITES: dict[tuple[str, str], SuiteInfo] = {(r.wire, r.role): r for r in _ROWS}
+WIRES = tuple(dict.fromkeys(r.wire for r in _ROWS))

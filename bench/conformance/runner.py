@@ -1,0 +1,114 @@
+"""``prabench conformance``: open the port, run the suite, report, exit status."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+from typing import Any
+
+import serial
+import yaml
+
+from bench.clock import MonotonicClock
+from bench.conformance.core import READ_TICK, Link, Suite, passed, run_suite
+from bench.conformance.registry import DEVICE, HOST, ROLES, SUITES, WIRES
+from bench.conformance.report import junit_xml, text_report
+
+
+def parse_set(items: list[str]) -> dict[str, Any]:
+    """``--set key=value`` options: YAML scalars; a comma makes a list (``id=1,2,3``)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"--set {item!r}: expected KEY=VALUE")
+        parts = [yaml.safe_load(v) for v in value.split(",")] if "," in value else None
+        out[key.strip()] = parts if parts is not None else yaml.safe_load(value)
+    return out
+
+
+def asker(yes: bool) -> Callable[[str], bool]:
+    """Asks before a case moves the robot: always yes with --yes, else on the terminal;
+    with no terminal to ask, no."""
+    if yes:
+        return lambda question: True
+
+    def ask(question: str) -> bool:
+        if not sys.stdin.isatty():
+            return False
+        return input(f"{question} [y/N] ").strip().lower() in ("y", "yes")
+    return ask
+
+
+def open_link(suite: Suite, url: str, baud: int | None, clock: MonotonicClock) -> Link:
+    port = serial.serial_for_url(url, baudrate=baud or suite.baud, timeout=READ_TICK,
+                                 write_timeout=2.0)
+    return Link(port, clock, suite.decoder, suite.tx_protocol, suite.rx_protocol)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("wire", choices=WIRES, help="the wire whose suite runs")
+    p.add_argument("--role", choices=ROLES, default=HOST,
+                   help="the role the suite plays: host (default; a device is on the port) "
+                        "or device (a program is on the port)")
+    p.add_argument("--port", help="the port: a path or a pyserial URL (socket://, rfc2217://)")
+    p.add_argument("--baud", type=int, help="the line's rate (default: the wire's)")
+    p.add_argument("--case", action="append", default=[], metavar="NAME",
+                   help="run only this case (repeatable)")
+    p.add_argument("--junit", metavar="FILE", help="also write JUnit XML here")
+    p.add_argument("--no-motion", action="store_true",
+                   help="skip the cases that make the robot move")
+    p.add_argument("--yes", action="store_true", help="do not ask before moving the robot")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a suite option (see --list), e.g. id=1,2 or rid=3")
+    p.add_argument("--list", action="store_true", help="list the suite's cases and options")
+
+
+def main(args: argparse.Namespace) -> int:
+    info = SUITES.get((args.wire, args.role))
+    if info is None:
+        roles = [r for (w, r) in SUITES if w == args.wire]
+        print(f"no {args.role}-role suite for {args.wire} (roles: {', '.join(roles)})",
+              file=sys.stderr)
+        return 2
+    options = {**parse_set(args.set), "no_motion": args.no_motion,
+               "confirm": asker(args.yes)}
+    suite = info.build(options)
+    if args.list:
+        print(f"{suite.wire} ({'a device' if suite.role == HOST else 'a program'} on the "
+              f"port: {info.under_test}); the suite plays the {suite.role}")
+        print(suite.doc)
+        for c in suite.cases:
+            print(f"  {c.name}{' (moves the robot)' if c.motion else ''}: {c.doc}")
+        if suite.options:
+            print("options (--set KEY=VALUE):")
+            for k, v in suite.options.items():
+                print(f"  {k} = {v!r}")
+        return 0
+    if not args.port:
+        print("--port is required (a path or a pyserial URL)", file=sys.stderr)
+        return 2
+    try:
+        names = [suite.case(n).name for n in args.case]
+    except KeyError as e:
+        print(e.args[0], file=sys.stderr)
+        return 2
+    clock = MonotonicClock()
+    try:
+        link = open_link(suite, args.port, args.baud, clock)
+    except (OSError, serial.SerialException, ValueError) as e:
+        print(f"{args.port}: {e}", file=sys.stderr)
+        return 2
+    try:
+        outcomes = run_suite(suite, link, clock, options, names)
+    finally:
+        link.port.close()
+    print(text_report(suite, args.port, outcomes))
+    if args.junit:
+        with open(args.junit, "wb") as f:
+            f.write(junit_xml(suite, args.port, outcomes))
+    return 0 if passed(outcomes) else 1
+
+
+__all__ = ["DEVICE", "HOST", "add_arguments", "main", "open_link", "parse_set"]
