@@ -199,7 +199,7 @@ class _Reader:
         """A problem at ``path``, on the line of its nearest enclosing node that has one."""
         p = path
         while p and p not in self.lines:
-            p = re.sub(r"(\.[^.\[]+|\[\d+\])$", "", p)
+            p = re.sub(r"(\.[^.\[]+|\[\d+\]|^[^.\[]+)$", "", p)  # one level up
         self.problems.append(Problem(self.source, self.lines.get(p), path or "(document)",
                                      message))
 
