@@ -41,6 +41,7 @@ log = logging.getLogger("kinematic")
 
 CYCLE_BUDGET = 0.200  # s: the thesis's budget for one main-loop cycle (L5072)
 REOPEN_EVERY = 1.0    # s between attempts to reopen a failed port
+READ_CHUNK = 4096     # bytes taken from a port per pass at most
 
 
 class Line:
@@ -80,8 +81,10 @@ class Line:
                 return b""
         try:
             assert self.port is not None
-            waiting = self.port.in_waiting
-            return self.port.read(waiting) if waiting else b""
+            # the port is non-blocking (timeout 0): read() returns what has arrived. Not
+            # read(in_waiting): pyserial's socket:// reports in_waiting as 0 or 1, which
+            # would take one byte a pass and let a TCP robot's SIPs pile up
+            return self.port.read(READ_CHUNK)
         except (OSError, serial.SerialException) as e:
             self._failed(e)
             return b""

@@ -223,12 +223,16 @@ def test_program_drives_a_tcp_emulator(tmp_path, socat_pair):
         with serial.Serial(ground_end, 9600, timeout=0.5) as ground:
             time.sleep(2.0)  # start-up
             ground.write(radio.frame(radio.DefineTarget(1, 1000, 0, 0)))
+            sent = time.monotonic()
             got = b""
-            deadline = time.monotonic() + 30
             arrived = radio.frame(radio.StateReport(1, 0))
-            while arrived not in got and time.monotonic() < deadline:
+            while arrived not in got and time.monotonic() < sent + 20:
                 got += ground.read(64)
+            took = time.monotonic() - sent
         assert arrived in got, got.hex(" ")
+        # 1 m at 300 mm/s with its ramps is about 4 s; SIPs read a byte at a time from a
+        # socket:// port once took 27 s (the pose lagged further and further behind)
+        assert took < 10, took
         assert radio.frame(radio.StateReport(1, 3)) in got  # it drove
     finally:
         if kin is not None:
