@@ -14,6 +14,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from tests.codec_helpers import check_resync, tr
+from tests.fuzz_budget import examples
 from wires import arcos, registry
 from wires.arcos import (COMMANDS, MAX_COUNT, Cmd, Command, Packet, PacketDecoder, annotate,
                          classify, decode_command, encode_command, encode_packet, join_2bytes,
@@ -329,7 +330,7 @@ def run(stream: bytes, sizes: list[int]) -> tuple[PacketDecoder, list[Packet]]:
     return decoder, got
 
 
-@settings(max_examples=10_000, deadline=None)
+@settings(max_examples=examples(10_000), deadline=None)
 @given(pieces, st.lists(st.integers(1, 20), min_size=1, max_size=6))
 def test_stream_fuzz_matches_reference(parts: list[bytes], sizes: list[int]) -> None:
     stream = b"".join(parts)
@@ -345,7 +346,7 @@ def test_stream_fuzz_matches_reference(parts: list[bytes], sizes: list[int]) -> 
         assert frame(packet.id, packet.payload) in stream  # intact
 
 
-@settings(max_examples=2_000, deadline=None)
+@settings(max_examples=examples(2_000), deadline=None)
 @given(st.lists(st.tuples(st.binary(max_size=10).map(lambda b: b.replace(b"\xfa", b"")),
                           valid_frames), max_size=8),
        st.lists(st.integers(1, 20), min_size=1, max_size=6))
@@ -414,7 +415,7 @@ def test_encode_command_ranges() -> None:
     assert encode_command(Cmd.TTY2, bytes(243))[2] == 249
 
 
-@settings(max_examples=2_000, deadline=None)
+@settings(max_examples=examples(2_000), deadline=None)
 @given(st.integers(0, 255), st.integers(-32768, 32767) | st.binary(max_size=200) | st.none())
 def test_command_round_trip(number: int, arg: int | bytes | None) -> None:
     wire = encode_command(number, arg)
@@ -433,7 +434,7 @@ any_packets = st.builds(Packet, st.integers(0, 255), st.binary(max_size=246) | s
     st.binary(max_size=8)))
 
 
-@settings(max_examples=5_000, deadline=None)
+@settings(max_examples=examples(5_000), deadline=None)
 @given(any_packets)
 def test_decoders_fail_only_with_frame_error(packet: Packet) -> None:
     try:
@@ -486,7 +487,7 @@ server_packets = (
                 st.lists(st.integers(0, 1023), max_size=4).map(tuple)))
 
 
-@settings(max_examples=2_000, deadline=None)
+@settings(max_examples=examples(2_000), deadline=None)
 @given(server_packets)
 def test_server_packets_classify_as_server(packet: Any) -> None:
     [decoded] = packets_of(packet.encode())

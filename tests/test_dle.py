@@ -14,6 +14,7 @@ import pytest
 from hypothesis import assume, given, settings, strategies as st
 
 from tests.codec_helpers import check_resync, tr
+from tests.fuzz_budget import examples
 from wires import dle
 from wires.base import NEED_DATA, DecoderStats, EncodeError
 from wires.dle import MAX_PAYLOAD, RBSIZE, DleDecoder, DleFrame, RxState, annotate, encode
@@ -386,7 +387,7 @@ def feed_stream(decoder: DleDecoder, stream: list[int | None], sizes: list[int]
     return got, fed
 
 
-@settings(max_examples=10_000, deadline=None)
+@settings(max_examples=examples(10_000), deadline=None)
 @given(st.lists(pieces(), max_size=10).map(lambda ps: [b for p in ps for b in p]),
        st.lists(st.integers(1, 16), min_size=1, max_size=4), st.sampled_from([8, 16, RBSIZE]))
 def test_stream_fuzz_matches_the_isr(stream: list[int | None], sizes: list[int],
@@ -404,7 +405,7 @@ def test_stream_fuzz_matches_the_isr(stream: list[int | None], sizes: list[int],
     assert isr.taken + decoder.stats.discarded_bytes + decoder.buffered == fed
 
 
-@settings(max_examples=2_000, deadline=None)
+@settings(max_examples=examples(2_000), deadline=None)
 @given(st.lists(pieces(), max_size=10).map(lambda ps: [b for p in ps for b in p]),
        st.lists(st.integers(1, 16), min_size=1, max_size=4), st.integers(1, 24))
 def test_bounded_buffer_never_crashes(stream: list[int | None], sizes: list[int],
@@ -420,7 +421,7 @@ def _odd_trailing_dle(data: bytes) -> bool:
     return (len(data) - len(data.rstrip(b"\x10"))) % 2 == 1
 
 
-@settings(max_examples=3_000, deadline=None)
+@settings(max_examples=examples(3_000), deadline=None)
 @given(noise | st.binary(max_size=30), st.lists(payloads, min_size=1, max_size=3))
 def test_garbage_leaving_the_receiver_idle_costs_no_frame(garbage: bytes,
                                                           frames: list[bytes]) -> None:
@@ -440,7 +441,7 @@ busy_tails = st.sampled_from([h("10"), h("10 02"), h("10 02 10")]) | st.builds(
     payloads, st.sampled_from([b"", h("10")]))
 
 
-@settings(max_examples=3_000, deadline=None)
+@settings(max_examples=examples(3_000), deadline=None)
 @given(noise, busy_tails, payloads, payloads)
 def test_busy_garbage_costs_at_most_the_next_frame(garbage: bytes, tail: bytes, first: bytes,
                                                    second: bytes) -> None:
@@ -456,7 +457,7 @@ def test_busy_garbage_costs_at_most_the_next_frame(garbage: bytes, tail: bytes, 
     assert [f.payload for f in decoder.frames()] == [second]
 
 
-@settings(max_examples=2_000, deadline=None)
+@settings(max_examples=examples(2_000), deadline=None)
 @given(payloads)
 def test_encode_round_trip(payload: bytes) -> None:
     wire = encode(payload)

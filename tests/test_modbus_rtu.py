@@ -4,6 +4,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from tests.fuzz_budget import examples
 from wires import modbus_rtu as mb
 from wires.base import NEED_DATA
 from wires.registry import PROTOCOLS
@@ -143,7 +144,8 @@ def test_registry_row_and_annotate():
     assert info.annotate(d.next_frame()) == "modbus @1 exception FC04 code 02"
 
 
-@settings(max_examples=10_000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(10_000), deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(chunks=st.lists(st.binary(max_size=40), max_size=6), gaps=st.lists(st.booleans()))
 def test_fuzz_decoder_never_crashes_and_recovers(chunks, gaps):
     d = mb.RtuDecoder("request")

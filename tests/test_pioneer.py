@@ -6,6 +6,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from tests.fuzz_budget import examples
 from tests.pioneer_helpers import Harness
 
 pytestmark = pytest.mark.timeout(120)
@@ -278,7 +279,7 @@ def test_unknown_commands_are_counted_and_ignored():
     assert h.sips  # still streaming
 
 
-@settings(max_examples=10_000, deadline=None,
+@settings(max_examples=examples(10_000), deadline=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(st.binary(max_size=64))
 def test_garbage_never_crashes_and_the_next_good_packet_works(data):

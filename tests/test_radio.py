@@ -14,6 +14,7 @@ from typing import Any
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from tests.fuzz_budget import examples
 from wires import radio, registry
 from wires.base import EncodeError, FrameError
 from wires.dle import MAX_PAYLOAD, DleDecoder, DleFrame
@@ -224,7 +225,7 @@ messages = st.one_of(
 )
 
 
-@settings(max_examples=3_000, deadline=None)
+@settings(max_examples=examples(3_000), deadline=None)
 @given(messages)
 def test_round_trip(msg: Any) -> None:
     payload = encode_message(msg)
@@ -240,7 +241,7 @@ def test_round_trip(msg: Any) -> None:
 opcodes = st.sampled_from(sorted(MESSAGES)) | st.integers(0, 255)
 
 
-@settings(max_examples=10_000, deadline=None)
+@settings(max_examples=examples(10_000), deadline=None)
 @given(st.tuples(opcodes, st.binary(max_size=40)).map(lambda t: bytes([t[0]]) + t[1])
        | st.binary(max_size=3))
 def test_decode_arbitrary_payloads(payload: bytes) -> None:

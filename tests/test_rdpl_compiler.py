@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from tests.fuzz_budget import examples
 from mcu.rdpl import isa
 from mcu.rdpl.compiler import (CompileError, Diagnostic, compile_program, compile_source,
                                disassemble, main)
@@ -347,7 +348,7 @@ fuzz_bytes = st.one_of(
 )
 
 
-@settings(max_examples=3_000, deadline=None)
+@settings(max_examples=examples(3_000), deadline=None)
 @given(fuzz_bytes)
 def test_decode_program_fuzz_only_decoded_or_program_error(data: bytes) -> None:
     try:
