@@ -11,7 +11,9 @@ Three emulators over the shared world (``beacons:`` in the world, :mod:`emulator
 ``dtmf_beacons`` — the beacon MCUs on the strobe bus (one device answers for every beacon
     of the world, by address). FIRE: the beacon emits its burst ``latency`` s after the
     frame's last byte; PING and SET are answered after ``reply_delay``. Malformed frames
-    are counted (``crc``/``invalid``) and dropped, never answered.
+    are counted (``crc``/``invalid``) and dropped, never answered. ``fault`` (testing
+    only, off by default) breaks the firmware on purpose: ``no_crc_check`` acts on frames
+    whatever their CRC byte, ``fire_ack`` answers FIRE, which has no reply.
 ``dtmf_receiver`` — the robot's receiver board (Fig 3.15): two microphones ``mic_spacing``
     apart, an MT8870 on microphone A, the ITD timer, and a µs timer synchronised to the
     end of each radio frame addressed to the robot (its second line, ``lines: {radio:
@@ -41,7 +43,7 @@ from bench.clock import Timer
 from emulators import acoustics, mt8870
 from emulators.base import Device, Port
 from wires import dtmf, radio
-from wires.base import FrameError
+from wires.base import FrameError, NeedData
 from wires.dle import DleDecoder
 
 
@@ -147,12 +149,41 @@ class BaseStation(Device):
 
 # --- the beacons ----------------------------------------------------------------------------
 
+class _NoCrcCheckDecoder(dtmf.StrobeDecoder):
+    """The strobe decoder of a firmware that never looks at the CRC byte (the
+    ``no_crc_check`` fault): each complete frame's CRC byte is taken as right."""
+
+    @staticmethod
+    def _frame(buf: bytearray) -> dtmf.StrobeFrame | NeedData:
+        if len(buf) >= 4 and buf[3] <= dtmf.MAX_LEN:
+            size = dtmf.STROBE_OVERHEAD + buf[3]
+            if len(buf) >= size:
+                buf[size - 1] = dtmf.crc8(bytes(buf[1:size - 1]))
+        return dtmf.StrobeDecoder._frame(buf)
+
+
+#: The beacon bus's fault switches (option ``fault``: a name or a list of names).
+BEACON_FAULTS = ("no_crc_check", "fire_ack")
+
+
+def _faults(value: Any) -> frozenset[str]:
+    """The ``fault`` option as a set of names; ValueError for an unknown one."""
+    names = [] if value is None else [value] if isinstance(value, str) else list(value)
+    unknown = sorted(set(names) - set(BEACON_FAULTS))
+    if unknown:
+        raise ValueError(f"dtmf_beacons: unknown fault(s) {', '.join(map(str, unknown))} "
+                         f"(known: {', '.join(BEACON_FAULTS)})")
+    return frozenset(names)
+
+
 class BeaconBus(Device):
-    defaults = {"latency": 50e-6, "reply_delay": 0.002, "firmware": 1}
+    defaults = {"latency": 50e-6, "reply_delay": 0.002, "firmware": 1, "fault": None}
 
     def __init__(self, options=None, world=None, seed: int = 0) -> None:
         super().__init__(options, world, seed)
-        self.decoder = dtmf.StrobeDecoder()
+        self.faults = _faults(self.options["fault"])
+        self.decoder = (_NoCrcCheckDecoder() if "no_crc_check" in self.faults
+                        else dtmf.StrobeDecoder())
         self.stats = {"frames": 0, "fires": 0, "pings": 0, "sets": 0, "invalid": 0,
                       "not_mine": 0}
 
@@ -183,6 +214,8 @@ class BeaconBus(Device):
             if self.clock is not None:
                 self.clock.call_later(float(o["latency"]), self._emit, beacon,
                                       frame.payload[0] / 1000.0)
+            if "fire_ack" in self.faults:
+                self._reply(dtmf.StrobeReply(frame.addr, dtmf.FIRE | dtmf.REPLY_BIT))
             return
         if frame.cmd == dtmf.SET:
             self.stats["sets"] += 1
@@ -197,8 +230,14 @@ class BeaconBus(Device):
             reply = dtmf.StrobeReply(frame.addr, dtmf.PING | dtmf.REPLY_BIT,
                                      bytes([ord(beacon.key), min(255, round(beacon.level_db)),
                                             int(o["firmware"])]))
+        self._reply(reply)
+
+    def _reply(self, reply: dtmf.StrobeReply) -> None:
+        """Send ``reply`` after ``reply_delay`` (not strict: a fault may send a reply the
+        protocol does not have)."""
         if self.clock is not None and self.port is not None:
-            self.clock.call_later(float(o["reply_delay"]), self.port.write, dtmf.encode(reply))
+            self.clock.call_later(float(self.options["reply_delay"]), self.port.write,
+                                  dtmf.encode(reply, strict=False))
 
     def _emit(self, beacon: Any, duration: float) -> None:
         t = self.clock.now()  # type: ignore[union-attr]

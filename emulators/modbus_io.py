@@ -9,13 +9,14 @@ or a truncated frame; exception 01 for a function the model does not serve, 03 f
 quantity / byte count / FC05 value, 02 for an address outside the map; broadcast (id 0)
 writes are applied to every module without a reply. A frame ends at t3.5 of silence,
 timed here and reported to the decoder. Standalone: ``python -m emulators.modbus_io
---port PATH|URL [-o baud=19200]``.
+--port PATH|URL [-o baud=19200]``. Two fault switches, ``answer_foreign_ids`` and
+``bad_crc`` (off by default), break the line on purpose for the conformance suite.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from bench.clock import Timer
@@ -103,6 +104,9 @@ class ModbusIoDevice(Device):
         "baud": 9600,          # for t3.5 only (a pty has no baud)
         "silence": None,       # seconds that end a frame; default t3.5 at ``baud``
         "reply_delay": 0.0,    # seconds between the end of a request and the reply
+        # fault switches (docs/modbus.md, Fault switches), for conformance suites to catch
+        "answer_foreign_ids": False,   # serve every unicast id, as the first module does
+        "bad_crc": False,              # send every reply with its CRC bytes inverted
     }
 
     def __init__(self, options: dict[str, Any] | None = None, world: World | None = None,
@@ -156,6 +160,8 @@ class ModbusIoDevice(Device):
                     self._serve(module, frame.pdu)
             return
         module = self.modules.get(frame.unit)
+        if module is None and self.options["answer_foreign_ids"] and self.modules:
+            module = replace(next(iter(self.modules.values())), unit=frame.unit)
         if module is None:
             self.stats["foreign"] += 1
             return
@@ -167,6 +173,8 @@ class ModbusIoDevice(Device):
 
     def _send(self, data: bytes) -> None:
         self.stats["replies"] += 1
+        if self.options["bad_crc"]:
+            data = data[:-2] + bytes(b ^ 0xFF for b in data[-2:])
         if self.reply_delay > 0 and self.clock is not None:
             self.clock.call_later(self.reply_delay, self._write, data)
         else:

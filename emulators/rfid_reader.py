@@ -52,6 +52,10 @@ class Pn532Device(Device):
         "fixed": None,  # uid hex of a tag that is always in the field (standalone)
         "bad_frame": "ignore",  # ignore | error: what a bad checksum gets
         "save": True,  # rewrite the world's tag file with what clients wrote, at detach
+        # fault switches (docs/rfid_reader.md, "Fault switches"): a chip that breaks the
+        # rules, for the conformance suite's own tests
+        "no_abort": False,  # a host ACK does not cancel the pending response
+        "keep_crc": False,  # InCommunicateThru always returns the tag's CRC_A
     }
 
     def __init__(self, options=None, world=None, seed: int = 0) -> None:
@@ -145,9 +149,9 @@ class Pn532Device(Device):
 
     def _frame(self, frame: Any) -> None:
         if isinstance(frame, p.Ack):
-            if self._timers:
+            if self._timers and not self.options["no_abort"]:
                 self.stats["aborted"] += 1
-            self._cancel()
+                self._cancel()
             if self._pending_baud is not None:
                 self.baud, self._pending_baud = self._pending_baud, None
             return
@@ -357,7 +361,8 @@ class Pn532Device(Device):
                 return
             cmd = cmd[:-2]
         kind, data = self._tag_command(cmd) if self.target is not None else ("silent", b"")
-        crc_check = bool(self.registers.get(CIU_RX_MODE, 0) & 0x80)
+        crc_check = (bool(self.registers.get(CIU_RX_MODE, 0) & 0x80)
+                     and not self.options["keep_crc"])
         if kind == "silent":
             out = bytes([p.STATUS_TIMEOUT])
         elif kind in ("ack", "nak"):  # 4-bit frames: a CRC error while RxCRCEn is on

@@ -2,7 +2,8 @@
 
     python -m ground.pheromone_server --port PORT|URL --map map.txt [--sigma 680]
         [--aperture 380] [--cell 200] [--fit scale|thesis] [--scale S|auto] [--baud 9600]
-        [--evaporation TAU] [--deposit D] [--impl fast|reference] [-v]
+        [--evaporation TAU] [--deposit D] [--impl fast|reference]
+        [--fault unstuffed|any-opcode] [-v]
 
 It reads DLE frames (:mod:`wires.dle`) from the radio, decodes each payload with
 :mod:`wires.radio`, and answers every :class:`~wires.radio.PheromoneQuery`, from any robot
@@ -14,6 +15,12 @@ Two parts: :class:`PheromoneService`, pure (payload in, reply bytes out, counter
 thin I/O loop, :func:`serve`. ``SIGTERM`` or Ctrl-C ends the loop; a one-line summary of
 the counters is logged on exit. Logging goes to stderr: one line at start, one per query
 with ``-v``, the summary at the end.
+
+``--fault`` (off by default, repeatable) puts back one of the thesis server's habits, for
+testing what catches it (the conformance suite, ``docs/conformance_radio.md``):
+``unstuffed`` sends replies as ``send_packet`` does, without doubling 0x10 (L9341-9350);
+``any-opcode`` reads every 8-byte payload as a query whatever its opcode and answers
+``OPCODE|0x80``, as ``parse_buffer``/``make_packet`` do (L8640-8658, L9289-9300).
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import serial
@@ -40,13 +47,17 @@ from ground.pheromone import (
     implementation,
 )
 from ground.pheromone.field import FIT_RULES, Fit, PheromoneField, auto_scale, make_fit
-from wires import radio
+from wires import dle, radio
 from wires.base import FrameError
 from wires.dle import DleDecoder
 
 log = logging.getLogger("pheromone_server")
 
+QUERY_BYTES = 8  # a PheromoneQuery's payload: opcode, RID, x, y, phi
+
 READ_TIMEOUT = 0.1  # s: how often the loop looks at the stop flag when the radio is quiet
+#: --fault switches: the thesis server's behaviour where the bench's server differs from it
+FAULTS = ("unstuffed", "any-opcode")
 
 
 @dataclass
@@ -73,6 +84,7 @@ class Settings:
     impl: str = "fast"
     fit: str = "scale"
     scale: float | None = None  # None: auto_scale
+    faults: tuple[str, ...] = ()  # FAULTS switched on (testing only)
 
 
 class PheromoneService:
@@ -85,6 +97,9 @@ class PheromoneService:
         self.field = field
         self.clock = clock or MonotonicClock()
         check_parameters(pmap, self.settings.sigma, self.settings.aperture)
+        unknown = sorted(set(self.settings.faults) - set(FAULTS))
+        if unknown:
+            raise ValueError(f"unknown fault(s) {', '.join(unknown)} (known: {', '.join(FAULTS)})")
         self.compute: Compute = implementation(self.settings.impl)
         self.scale = self.settings.scale
         if self.settings.fit == "scale" and self.scale is None:
@@ -99,19 +114,29 @@ class PheromoneService:
     def handle(self, payload: bytes) -> bytes | None:
         """The framed reply to one received payload, or ``None`` when there is none."""
         try:
-            message = radio.decode_message(payload)
+            message = self._decode(payload)
         except FrameError as e:
             self.counters.malformed += 1
             log.debug("malformed payload %s: %s", payload.hex(" "), e)
             return None
         if isinstance(message, radio.PheromoneQuery):
-            return radio.frame(self.answer(message))
+            reply = radio.encode_message(self.answer(message))
+            return dle.encode(reply, stuff="unstuffed" not in self.settings.faults)
         if isinstance(message, radio.UnknownMessage):
             self.counters.unknown += 1
             log.debug("unknown opcode: %s", payload.hex(" "))
         else:
             self.counters.ignored += 1
         return None
+
+    def _decode(self, payload: bytes) -> radio.Message:
+        """The message in ``payload``; with the ``any-opcode`` fault, any payload of a
+        query's length is a query carrying its own opcode (the thesis reads no opcode)."""
+        if ("any-opcode" in self.settings.faults and len(payload) == QUERY_BYTES
+                and payload[0] != radio.QUERY):
+            query = radio.decode_message(bytes([radio.QUERY]) + payload[1:])
+            return replace(query, opcode=payload[0])
+        return radio.decode_message(payload)
 
     def answer(self, query: radio.PheromoneQuery) -> radio.PheromoneReply:
         """The reply to a query; the robot's deposit, if any, comes after the reading."""
@@ -187,6 +212,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--deposit", type=float, default=0.0, metavar="D",
                    help="pheromone a query deposits on the robot's cell (default 0)")
     p.add_argument("--impl", choices=IMPLEMENTATIONS, default="fast")
+    p.add_argument("--fault", choices=FAULTS, action="append", default=[],
+                   help="testing only: behave as the thesis server does (repeatable)")
     p.add_argument("-v", "--verbose", action="store_true", help="log every query")
     return p.parse_args(argv)
 
@@ -208,7 +235,8 @@ def scale_arg(text: str) -> float | None:
 def build(args: argparse.Namespace, clock: Clock) -> PheromoneService:
     """The service the command line describes (map loaded, parameters checked)."""
     pmap = load_map(args.map, args.cell)
-    settings = Settings(args.sigma, args.aperture, args.impl, args.fit, scale_arg(args.scale))
+    settings = Settings(args.sigma, args.aperture, args.impl, args.fit, scale_arg(args.scale),
+                        tuple(args.fault))
     evolving = args.evaporation is not None or args.deposit > 0
     field = PheromoneField(pmap, clock, args.evaporation, args.deposit) if evolving else None
     return PheromoneService(pmap, settings, field, clock)
@@ -225,6 +253,8 @@ def describe(service: PheromoneService, port: str) -> str:
         tau = service.field.tau
         parts.append(f"evaporation tau {tau:g} s" if tau else "no evaporation")
         parts.append(f"deposit {service.field.deposit_amount:g}")
+    if s.faults:
+        parts.append(f"FAULTS {', '.join(s.faults)}")
     return f"serving {port}: {', '.join(parts)}"
 
 

@@ -104,8 +104,8 @@ def test_table_errors_name_file_and_line() -> None:
         table.parse_table(text, "bad.yaml", {"id": [1]}, MACROS)
     lines = str(e.value).splitlines()
     assert "bad.yaml:3: cases[0].send: part 1: template: '0g' is not hex bytes" in lines
-    assert ("bad.yaml:4: cases[0].within: within must be a number of seconds (0..3600), "
-            "not -1") in lines
+    assert ("bad.yaml:4: cases[0].within: within must be a number of seconds (0..3600) "
+            "or \"{option}\", not -1") in lines
     assert "bad.yaml:5: cases[1].name: case 'a' is already defined at line 2" in lines
     assert "bad.yaml:6: cases[1].expect: expect must be a hex template or 'silence'" in lines
     assert any(line.startswith("bad.yaml:8: cases[2].sned: unknown key 'sned'")
@@ -281,7 +281,10 @@ def test_bursts_join_one_direction() -> None:
 
 
 def test_describe_never_raises_on_garbage() -> None:
-    assert describe("modbus", b"\xff" * 3) == ["3 byte(s) of an incomplete frame"]
+    # a burst ends in silence: for MODBUS RTU that closes the segment, which is no frame
+    assert describe("modbus", b"\xff" * 3) == [
+        "1 decoding error(s), the last: 3-byte segment is not a frame (CRC or length)"]
+    assert describe("radio", b"\x10\x02\x10") == ["3 byte(s) of an incomplete frame"]
     assert describe("no-such-protocol", b"\x00") == ["00  |.|"]   # shown as raw
 
 
@@ -290,3 +293,25 @@ def test_parse_set() -> None:
         "id": [1, 2], "rid": 3, "tag": False, "uid": None, "name": "abc"}
     with pytest.raises(SystemExit):
         parse_set(["novalue"])
+
+
+def test_seconds_may_name_an_option() -> None:
+    (case,) = table.parse_table(
+        'cases:\n  - name: q\n    send: "01"\n    expect: silence\n    within: "{quiet}"\n',
+        "o.yaml", {}, MACROS)
+    assert case.name == "q"      # parsed: the option is read when the case runs
+    assert table.seconds("{quiet}", {"quiet": 0.25}) == 0.25
+    with pytest.raises(table.TemplateError, match="'quiet' is not a number of seconds"):
+        table.seconds("{quiet}", {})
+
+
+def test_a_seconds_option_is_read_when_the_case_runs(pair) -> None:
+    link, _ = pair
+    text = ('cases:\n  - name: q\n    send: "01 03 00 00 00 01 84 0A"\n'
+            '    expect: "01 03 02 00 2A 39 9B"\n    within: "{wait}"\n')
+    (case,) = table.parse_table(text, "o.yaml", {}, MACROS)
+    ok = run_suite(_suite([case]), link, link.clock, {"wait": 1.0})
+    unset = run_suite(_suite([case]), link, link.clock, {"wait": None})
+    assert ok[0].verdict is Verdict.PASS
+    assert unset[0].verdict is Verdict.SKIP
+    assert unset[0].message == "option 'wait' is not a number of seconds: None"

@@ -26,8 +26,10 @@ Templates are hex bytes (spaces optional between bytes) with:
   PN532 frame around D4 02).
 
 ``send`` may be a list of parts, sent ``gap`` s apart (inter-character timing tests).
+The seconds of ``within``, ``gap`` and ``then_silence`` may name an option: ``"{timeout}"``.
 ``expect: silence`` means no byte within ``within``. Unless ``valid: false``, an expected
-reply must also decode as one clean frame with the suite's decoder. ``then_silence: s``
+reply must also decode as one clean frame with the suite's decoder (``frames: n``: as n
+frames, e.g. a PN532's ACK and then its response). ``then_silence: s``
 requires no further byte for that long after the reply.
 
 Errors name the file and line (``file:line: path: message``).
@@ -49,7 +51,7 @@ from emulators.world import read_yaml
 Macro = Callable[[bytes], bytes]
 DEFAULT_WITHIN = 0.5
 _TOKEN = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)(?::([^}(]*))?(?:\(([^)]*)\))?\}|\?\?|[^{?]+")
-_STEP_KEYS = {"send", "expect", "within", "gap", "valid", "then_silence"}
+_STEP_KEYS = {"send", "expect", "within", "gap", "valid", "then_silence", "frames"}
 _CASE_KEYS = {"name", "doc", "steps", "for_each", "motion"} | _STEP_KEYS
 
 
@@ -141,14 +143,29 @@ def render(template: str, options: Mapping[str, Any], macros: Mapping[str, Macro
     return bytes(items)
 
 
+Seconds = float | str   # a number, or "{option}" read when the step runs
+
+
+def seconds(value: Seconds, options: Mapping[str, Any]) -> float:
+    """``value`` as seconds: itself, or the number in the option it names."""
+    if isinstance(value, str):
+        name = value.strip("{}")
+        v = options.get(name)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise TemplateError(f"option {name!r} is not a number of seconds: {v!r}")
+        return float(v)
+    return value
+
+
 @dataclass(frozen=True)
 class Step:
     send: tuple[str, ...]
     expect: str | None          # a template, "silence", or None (nothing checked)
-    within: float
-    gap: float
+    within: Seconds
+    gap: Seconds
     valid: bool
-    then_silence: float
+    then_silence: Seconds
+    frames: int = 1             # frames the reply holds (a PN532's ACK then its response: 2)
 
 
 def run_steps(ctx: Context, steps: tuple[Step, ...], macros: Mapping[str, Macro]) -> None:
@@ -160,32 +177,35 @@ def run_steps(ctx: Context, steps: tuple[Step, ...], macros: Mapping[str, Macro]
             parts = [render(p, ctx.options, macros) for p in step.send]
             pattern = (render(step.expect, ctx.options, macros, expect=True)
                        if step.expect not in (None, "silence") else None)
+            within, gap = seconds(step.within, ctx.options), seconds(step.gap, ctx.options)
+            settle = seconds(step.then_silence, ctx.options)
         except TemplateError as e:
             ctx.skip(f"{label}{e}")
         for i, part in enumerate(parts):
             if i:
-                ctx.clock.sleep(step.gap)
+                ctx.clock.sleep(gap)
             link.send(part)
         if step.expect == "silence":
-            got = link.listen(step.within)
-            ctx.check(not got, f"{label}expected silence for {step.within:g} s, "
+            got = link.listen(within)
+            ctx.check(not got, f"{label}expected silence for {within:g} s, "
                                f"got {got.hex(' ')}")
             continue
         if pattern is None:
             continue
         assert isinstance(pattern, Pattern)
         errors = link.decode_errors
-        got = link.receive(pattern.length, step.within)
+        got = link.receive(pattern.length, within)
         if not got:
-            ctx.fail(f"{label}no reply within {step.within:g} s")
+            ctx.fail(f"{label}no reply within {within:g} s")
         why = pattern.mismatch(got, macros)
         ctx.check(why is None, f"{label}reply {got.hex(' ')}: {why}")
         if step.valid and link.decoder is not None:
             frames = list(link.decoder.frames())
-            ctx.check(link.decode_errors == errors and len(frames) == 1,
-                      f"{label}reply {got.hex(' ')} does not decode as one frame")
-        if step.then_silence:
-            extra = link.listen(step.then_silence)
+            ctx.check(link.decode_errors == errors and len(frames) == step.frames,
+                      f"{label}reply {got.hex(' ')} does not decode as {step.frames} "
+                      f"frame(s)")
+        if settle:
+            extra = link.listen(settle)
             ctx.check(not extra, f"{label}{extra.hex(' ')} after the reply")
 
 
@@ -204,10 +224,13 @@ class _Reader:
                                      message))
 
 
-def _number(r: _Reader, entry: dict, key: str, path: str, default: float) -> float:
+def _number(r: _Reader, entry: dict, key: str, path: str, default: float) -> Seconds:
     v = entry.get(key, default)
+    if isinstance(v, str) and re.fullmatch(r"\{[A-Za-z_][A-Za-z0-9_]*\}", v.strip()):
+        return v.strip()
     if isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0 or v > 3600:
-        r.err(f"{path}.{key}", f"{key} must be a number of seconds (0..3600), not {v!r}")
+        r.err(f"{path}.{key}", f"{key} must be a number of seconds (0..3600) or "
+                               f"\"{{option}}\", not {v!r}")
         return default
     return float(v)
 
@@ -246,9 +269,13 @@ def _step(r: _Reader, entry: dict, path: str, options: Mapping[str, Any],
     valid = entry.get("valid", True)
     if not isinstance(valid, bool):
         r.err(f"{path}.valid", "valid must be true or false")
+    frames = entry.get("frames", 1)
+    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 1:
+        r.err(f"{path}.frames", "frames must be a whole number >= 1")
+        frames = 1
     return Step(tuple(parts), expect, _number(r, entry, "within", path, DEFAULT_WITHIN),
                 _number(r, entry, "gap", path, 0.0), bool(valid),
-                _number(r, entry, "then_silence", path, 0.0))
+                _number(r, entry, "then_silence", path, 0.0), frames)
 
 
 def parse_table(text: str, source: str, options: Mapping[str, Any],
