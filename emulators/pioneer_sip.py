@@ -39,6 +39,12 @@ from wires.arcos_server import ConfigPac, EncoderPac, IoPac, Sip, SyncReply
 from wires.base import FrameError
 
 STALL = PacketDecoder.STALL_TIMEOUT  # ARIA drops a packet whose body stalls this long
+#: Fault switches (option ``fault``, a name or a list): deliberate protocol breakage that
+#: a conformance suite must catch (docs/conformance_pioneer.md).
+FAULTS = {
+    "sip_checksum": "every 5th SIP goes out with the low byte of its checksum inverted",
+    "no_watchdog": "the watchdog never stops the robot (CONFIGpac still reports it)",
+}
 TOP = {"trans_vel": 2200, "rot_vel": 500, "trans_acc": 2000, "rot_acc": 500}  # p3dx-sh.p
 
 
@@ -71,6 +77,7 @@ class PioneerDevice(Device):
         "rot_accel": Limits.rot_accel,
         "rot_decel": Limits.rot_decel,
         "ticks_per_mm": 31,  # ENCODERpac scale; see docs/pioneer.md
+        "fault": [],  # fault switches for conformance tests (FAULTS); none by default
     }
 
     def __init__(self, options: dict[str, Any] | None = None, world: World | None = None,
@@ -94,6 +101,9 @@ class PioneerDevice(Device):
                                   sonar_cycle=float(o["sonar_cycle"]),
                                   sonar_report=o["sonar_report"],
                                   motors_enabled=bool(o["motors_enabled"]))
+        self.faults = _faults(o["fault"])
+        if "no_watchdog" in self.faults:
+            self.robot.watchdog = math.inf
         self.state = "wait"
         self.decoder = PacketDecoder()
         self.stats: dict[str, int] = {"packets": 0, "ignored": 0, "unknown": 0, "sips": 0}
@@ -266,7 +276,10 @@ class PioneerDevice(Device):
 
     def send_sip(self) -> None:
         self.stats["sips"] += 1
-        self._send(self.sip().encode())
+        frame = self.sip().encode()
+        if "sip_checksum" in self.faults and self.stats["sips"] % 5 == 0:
+            frame = frame[:-1] + bytes([frame[-1] ^ 0xFF])
+        self._send(frame)
         for attr, build in (("encoder_stream", self.encoder_packet),
                             ("io_stream", self.io_packet)):
             if getattr(self, attr):
@@ -322,6 +335,16 @@ class PioneerDevice(Device):
                 timer.cancel()
         self._sip_timer = self._stall_timer = None
         super().detach()
+
+
+def _faults(value: str | list[str] | None) -> frozenset[str]:
+    """The ``fault`` option as a set of known switch names (ValueError otherwise)."""
+    names = [value] if isinstance(value, str) else list(value or [])
+    unknown = sorted(set(names) - set(FAULTS))
+    if unknown:
+        raise ValueError(f"PioneerDevice: unknown fault(s) {', '.join(unknown)} "
+                         f"(known: {', '.join(FAULTS)})")
+    return frozenset(names)
 
 
 def _s32(value: int) -> int:

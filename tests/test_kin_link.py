@@ -33,9 +33,11 @@ def sip(**kw) -> bytes:
     return Sip(**kw).encode()
 
 
-def make() -> tuple[ArcosLink, list[bytes]]:
+def make(sync_restart: bool = True) -> tuple[ArcosLink, list[bytes]]:
+    """A link; ``sync_restart=False`` steps through a silent start-up (the thesis's pacing),
+    for the tests that need the later steps without answers."""
     sent: list[bytes] = []
-    return ArcosLink(sent.append), sent
+    return ArcosLink(sent.append, LinkSettings(sync_restart=sync_restart)), sent
 
 
 def bring_up(link: ArcosLink, sent: list[bytes]) -> float:
@@ -81,24 +83,35 @@ def test_echo_advances_to_sync1_at_once() -> None:
     assert link.step == 1
 
 
-def test_silent_robot_advances_after_sync_step() -> None:
+def test_a_silent_robot_gets_sync0_again_every_sync_step() -> None:
+    # ARIA's rule (P3MAN start-up): an unanswered SYNC starts the sequence over
     link, sent = make()
     link.poll(0.0)
     link.poll(0.5)
     link.poll(0.99)
     assert sent == [SYNC0]
     link.poll(1.0)
-    assert sent == [SYNC0, SYNC1]
     link.poll(2.0)
-    assert sent == [SYNC0, SYNC1, SYNC2]
+    assert sent == [SYNC0, SYNC0, SYNC0]
+    assert link.stats.sync_retries == 2 and link.stats.syncs == 1
 
 
-def test_custom_sync_step() -> None:
+def test_an_unanswered_sync1_starts_over_at_sync0() -> None:
+    link, sent = make()
+    link.poll(0.0)
+    link.feed(ECHO0, 0.1)
+    link.poll(0.1)
+    link.poll(1.1)              # SYNC1 not echoed within sync_step
+    assert sent == [SYNC0, SYNC1, SYNC0]
+
+
+def test_the_thesis_pacing_steps_on_after_sync_step() -> None:
     sent: list[bytes] = []
-    link = ArcosLink(sent.append, LinkSettings(sync_step=0.25))
+    link = ArcosLink(sent.append, LinkSettings(sync_step=0.25, sync_restart=False))
     link.poll(0.0)
     link.poll(0.25)
-    assert sent == [SYNC0, SYNC1]
+    link.poll(0.5)
+    assert sent == [SYNC0, SYNC1, SYNC2]
 
 
 def test_wrong_echo_does_not_advance() -> None:
@@ -133,7 +146,7 @@ def test_sync2_reply_leads_to_open() -> None:
 
 
 def test_first_sip_after_open_sends_enable_1() -> None:
-    link, sent = make()
+    link, sent = make(sync_restart=False)
     for t in (0.0, 1.0, 2.0):   # silent through SYNC0..SYNC2
         link.poll(t)
     link.poll(3.0)              # OPEN
@@ -167,7 +180,7 @@ def test_heartbeat_pulse_every_half_second() -> None:
     pytest.param(2, id="SYNC2"),
 ])
 def test_sip_while_syncing_closes_and_restarts(steps: int) -> None:
-    link, sent = make()
+    link, sent = make(sync_restart=False)
     link.poll(0.0)
     for i in range(steps):
         link.poll(1.0 * (i + 1))
@@ -325,7 +338,7 @@ def test_command_sent_while_up() -> None:
 
 
 def test_sync1_echo_does_not_answer_open() -> None:
-    link, sent = make()
+    link, sent = make(sync_restart=False)
     for t in (0.0, 1.0, 2.0, 3.0):   # silent through SYNC0..SYNC2, then OPEN
         link.poll(t)
     assert link.step == 3

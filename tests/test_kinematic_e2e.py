@@ -185,13 +185,15 @@ def test_unplugged_base_stops_by_watchdog_and_the_mcu_resyncs(bench_process, tmp
     assert braking and braking[0] - cut >= 1.8, during
     assert during[-1][1] < 100, during
     assert any(v == 0 for t, v in speeds if cut + 3.0 <= t < cut + 3.5)
-    # the MCU saw the SIPs stop for 2 s, synced again and drove on
-    # (until it notices, VEL2 and PULSEs still go out into the cut wire)
-    after = [(t, c.number) for t, c in commands if t > cut + 1.5]
-    numbers = [n for _, n in after]
-    i = numbers.index(Cmd.SYNC2)
-    assert numbers[i - 2:i + 1] == [Cmd.SYNC0, Cmd.SYNC1, Cmd.SYNC2]  # a full start-up
-    assert after[i - 2][0] - cut <= 3.0, after[:i + 1]  # 2 s after the last SIP (+ host lag)
+    # the MCU saw the SIPs stop for 2 s and synced again: SYNC0 every sync_step into the
+    # cut wire (the bytes of a PULSE), then, with the wire back, the robot's SIPs (it is
+    # still open) make it CLOSE and start over; a full start-up follows and it drives on.
+    # SYNC2 and CLOSE share command number 2: SYNC2 has no argument.
+    after = [(t, c) for t, c in commands if t > cut + 1.5]
+    steps = [(c.number, c.arg is None) for _, c in after]
+    i = steps.index((Cmd.SYNC2, True))
+    assert steps[i - 2:i + 1] == [(Cmd.SYNC0, True), (Cmd.SYNC1, True), (Cmd.SYNC2, True)]
+    assert after[i][0] - cut <= 4.0, after[:i + 1]  # the wire is back at 3 s
     log = (bp.run_dir / "logs" / "kinematic.log").read_text()
     assert "1 losses" in log and "arrivals 1" in log
 

@@ -38,6 +38,7 @@ class KinConfig:
     misses: int = 3               # consecutive misses → safe stop until replies return
     heartbeat: float = 0.5        # s between PULSEs (HEARTBEAT)
     sync_step: float = 1.0        # s: longest wait per start-up step (thesis: 1 s)
+    sync_restart: bool = True     # an unanswered SYNC starts over at SYNC0 (ARIA); false: on
     sip_timeout: float = 2.0      # s without a SIP → sync again
     near: int = 300               # mm: NEAR, arrival radius
     detour: int = 1500            # mm: DETOUR, length of a rebound leg
@@ -128,6 +129,7 @@ _CHECKS: Mapping[str, Callable[[Any], Any]] = {
     "start": _numbers(3, _number()), "dt": _number(0.01, 5.0), "tick": _number(0.001, 0.1),
     "reply_budget": _number(positive=True), "misses": _number(1, 1000, integer=True),
     "heartbeat": _number(0.05, 10.0), "sync_step": _number(0.01, 10.0),
+    "sync_restart": _flag,
     "sip_timeout": _number(0.1, 60.0), "near": _number(1, 100000, integer=True),
     "detour": _number(1, 100000, integer=True), "angular_limit": _number(1, 180, integer=True),
     "goal_gain": _number(positive=True), "turn_timeout": _number(0.5, 600.0),

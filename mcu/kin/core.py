@@ -67,7 +67,8 @@ class KinematicCore:
         self.config = config
         self.pioneer_baud = pioneer_baud
         self.link = ArcosLink(send_pioneer, LinkSettings(config.sync_step, config.heartbeat,
-                                                         config.sip_timeout))
+                                                         config.sip_timeout,
+                                                         config.sync_restart))
         self.nav = Navigator(config)
         self._send_radio = send_radio
         self.radio_decoder = DleDecoder()

@@ -84,6 +84,9 @@ class LinkSettings:
     sync_step: float = 1.0     # s: longest wait for each start-up answer (thesis: 1 s)
     heartbeat: float = 0.5     # s between PULSEs (ARCOS watchdog default: 2 s)
     sip_timeout: float = 2.0   # s without a SIP → resync
+    # an unanswered SYNC0-2 starts over at SYNC0, as ARIA does (P3MAN's start-up: the robot
+    # answers the three in order); False: step on after sync_step, as the thesis's code does
+    sync_restart: bool = True
 
 
 @dataclass
@@ -91,6 +94,7 @@ class LinkStats:
     syncs: int = 0         # start-ups begun
     losses: int = 0        # SIP stream lost (timeouts)
     closes: int = 0        # CLOSEs sent to a robot found open
+    sync_retries: int = 0  # unanswered SYNCs that started the sequence over
     bad_packets: int = 0   # decoder errors + undecodable server packets
     sent: int = 0          # commands sent
 
@@ -197,8 +201,14 @@ class ArcosLink:
         if self.step < 0 and not self.up:
             self.start(now)
         elif self.step >= 0:
-            if self._answered or now >= self._step_deadline:
+            if self._answered:
                 self._advance(now)
+            elif now >= self._step_deadline:
+                if self.step < OPEN_STEP and self.settings.sync_restart:
+                    self.stats.sync_retries += 1
+                    self._begin_step(0, now)
+                else:
+                    self._advance(now)
         else:
             if now - self._last_sip > self.settings.sip_timeout:
                 self.stats.losses += 1
