@@ -37,6 +37,17 @@ FACTORY_MEMORY = {"ntag213": bytes.fromhex("0103A00C340300FE"),
                   "ntag216": bytes.fromhex("0300FE00")}
 
 
+def parse_uid(text: str) -> bytes:
+    """A 7-byte NFCID1 (the NTAG21x's UID) from 14 hex digits; ValueError otherwise."""
+    try:
+        raw = bytes.fromhex(text)
+    except ValueError:
+        raw = b""
+    if len(raw) != 7:
+        raise ValueError(f"{text!r} is not a 7-byte uid (14 hex digits)")
+    return raw
+
+
 def check_model(model: Any) -> str:
     if model not in MODELS:
         raise ValueError(f"unknown tag model {model!r} (expected one of {', '.join(MODELS)})")

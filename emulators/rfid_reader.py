@@ -75,17 +75,16 @@ class Pn532Device(Device):
                 raise ValueError(f"rfid_reader: {key} must be a number >= 0, got {o[key]!r}")
         if type(o["nak_status"]) is not int or not 0 <= o["nak_status"] <= 0x3F:
             raise ValueError(f"rfid_reader: nak_status must be 0..63, got {o['nak_status']!r}")
-        from emulators.ntag import Ntag, check_model
+        from emulators.ntag import Ntag, check_model, parse_uid
         check_model(o["model"])
         self.fixed = None
         if o["fixed"] is not None:
             uid = str(o["fixed"])
             try:
-                raw = bytes.fromhex(uid)
+                raw = parse_uid(uid)
             except ValueError:
-                raw = b""
-            if len(raw) != 7:
-                raise ValueError(f"rfid_reader: fixed must be a 7-byte uid in hex, got {uid!r}")
+                raise ValueError(f"rfid_reader: fixed must be a 7-byte uid in hex, got {uid!r}"
+                                 ) from None
             placed = (getattr(world, "tags", None) or {}).get(raw.hex().upper())
             self.fixed = placed.ntag if placed is not None else Ntag(raw, o["model"])
         self.decoder = p.Pn532Decoder()

@@ -16,11 +16,11 @@ from collections.abc import Iterator
 
 import pytest
 
-from bench.clock import MonotonicClock
 from bench.conformance import beacons as suite_beacons
 from bench.conformance import runner
-from bench.conformance.core import RX, TX, Outcome, Verdict, run_suite
+from bench.conformance.core import Outcome, Verdict
 from tests.conftest import ThreadedPanel
+from tests.conformance_helpers import failed, received, run_on, sent
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -73,26 +73,7 @@ def run(bench: ThreadedPanel, beacons: tuple[int, ...] = (1, 3)) -> dict[str, Ou
     # detect_within doubled: a fault case must not pass because the host was slow
     options = {"beacon": list(beacons), "receiver": bench.port("rx.suite"),
                "detect_within": 0.5}
-    suite = suite_beacons.host_suite(options)
-    clock = MonotonicClock()
-    link = runner.open_link(suite, bench.port("strobe.suite"), None, clock)
-    try:
-        outcomes = run_suite(suite, link, clock, options)
-    finally:
-        link.port.close()
-    return {o.case: o for o in outcomes}
-
-
-def sent(outcome: Outcome) -> list[bytes]:
-    return [e.data for e in outcome.exchanges if e.direction == TX]
-
-
-def received(outcome: Outcome) -> bytes:
-    return b"".join(e.data for e in outcome.exchanges if e.direction == RX)
-
-
-def failed(outcomes: dict[str, Outcome]) -> set[str]:
-    return {name for name, o in outcomes.items() if o.verdict is Verdict.FAIL}
+    return run_on(suite_beacons.host_suite(options), bench.port("strobe.suite"), options)
 
 
 @pytest.fixture(scope="module")

@@ -22,6 +22,7 @@ from bench.conformance import runner
 from bench.conformance.core import Link, Outcome, Verdict, run_suite
 from bench.conformance.modbus import device_suite, host_suite, module_options
 from tests.conftest import ROOT, ThreadedPanel
+from tests.conformance_helpers import failed, passed_all, run_on, verdicts
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -69,17 +70,6 @@ def bench(tmp_path_factory):
     tp.close()
 
 
-def run(path: str, suite, options: dict) -> list[Outcome]:
-    clock = MonotonicClock()
-    with serial.Serial(path, 9600) as port:
-        link = Link(port, clock, suite.decoder, suite.tx_protocol, suite.rx_protocol)
-        return run_suite(suite, link, clock, options)
-
-
-def verdicts(outcomes: list[Outcome], verdict: Verdict) -> set[str]:
-    return {o.case for o in outcomes if o.verdict is verdict}
-
-
 def bursts(outcome: Outcome, direction: str) -> list[str]:
     return [e.data.hex(" ") for e in outcome.exchanges if e.direction == direction]
 
@@ -88,11 +78,11 @@ def bursts(outcome: Outcome, direction: str) -> list[str]:
 
 def test_host_suite_passes_against_the_emulator(bench):
     options = {"id": [1, 2], "2.model": "ai8"}
-    outcomes = run(bench.port("io.suite"), host_suite(options), options)
+    outcomes = run_on(host_suite(options), bench.port("io.suite"), options)
     assert verdicts(outcomes, Verdict.FAIL) == set()
     assert verdicts(outcomes, Verdict.SKIP) == NOT_SERVED
     assert len(verdicts(outcomes, Verdict.PASS)) == 27
-    by_name = {o.case: o for o in outcomes}
+    by_name = outcomes
     for name, (sent, reply) in GOLDEN.items():
         if sent is not None:
             assert sent in " ".join(bursts(by_name[name], "tx")), name
@@ -194,7 +184,7 @@ def master_command(kind: str, port: str) -> list[str]:
     return [sys.executable, "-c", BAD_MASTER, port, kind]
 
 
-def run_master(bench, kind: str) -> list[Outcome]:
+def run_master(bench, kind: str) -> dict[str, Outcome]:
     """The device suite against one master on the line (started here, stopped after)."""
     suite = device_suite(QUICK_DEVICE)
     clock = MonotonicClock()
@@ -204,7 +194,7 @@ def run_master(bench, kind: str) -> list[Outcome]:
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
             assert link.receive(1, 15.0), f"{kind} sent nothing"  # it has started
-            return run_suite(suite, link, clock, QUICK_DEVICE)
+            return {o.case: o for o in run_suite(suite, link, clock, QUICK_DEVICE)}
         finally:
             proc.terminate()
             proc.wait(10)
@@ -213,9 +203,8 @@ def run_master(bench, kind: str) -> list[Outcome]:
 @pytest.mark.parametrize("kind", ["decision", "mbpoll", "minimalmodbus"])
 def test_real_masters_pass_the_device_suite(bench, kind):
     outcomes = run_master(bench, kind)
-    assert verdicts(outcomes, Verdict.PASS) == {o.case for o in outcomes}, \
-        [(o.case, o.message) for o in outcomes]
-    retry = next(o for o in outcomes if o.case == "retries_after_no_reply")
+    passed_all(outcomes)
+    retry = outcomes["retries_after_no_reply"]
     assert any(n.startswith("asked again after") for n in retry.notes)
 
 
@@ -226,6 +215,5 @@ def test_real_masters_pass_the_device_suite(bench, kind):
 ], ids=["bad_crc", "no_gap", "no_wait"])
 def test_a_bad_master_fails_the_right_case(bench, kind, fails, message):
     outcomes = run_master(bench, kind)
-    assert verdicts(outcomes, Verdict.FAIL) == {fails}, \
-        [(o.case, o.message) for o in outcomes]
-    assert message in next(o.message for o in outcomes if o.case == fails)
+    assert failed(outcomes) == {fails}, {n: o.message for n, o in outcomes.items()}
+    assert message in outcomes[fails].message

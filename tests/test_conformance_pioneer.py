@@ -22,14 +22,13 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import pytest
-import serial
 
-from bench.clock import MonotonicClock
-from bench.conformance.core import READ_TICK, Link, Outcome, Suite, Verdict, run_suite
+from bench.conformance.core import Outcome, Verdict
 from bench.conformance.pioneer import device_suite, host_suite
 from bench.conformance.registry import SUITES
 from emulators.pioneer_sip import PioneerDevice
 from tests.conftest import ROOT, BenchProcess
+from tests.conformance_helpers import failed, passed_all, run_on
 
 pytestmark = pytest.mark.timeout(90)
 
@@ -97,34 +96,9 @@ emulators:
 """
 
 
-def run(suite: Suite, url: str, options: Mapping[str, Any] | None = None,
-        names: Sequence[str] | None = None, peer: Sequence[str] | None = None
-        ) -> dict[str, Outcome]:
-    """The suite on the port at ``url``, as ``prabench conformance`` runs it. ``peer``: the
-    command line of the program under test, started once the suite's port is open (so its
-    first bytes are not lost) and ended after the run."""
-    clock = MonotonicClock()
-    port = serial.serial_for_url(url, baudrate=suite.baud, timeout=READ_TICK)
-    program = subprocess.Popen(peer, cwd=ROOT, stdout=subprocess.DEVNULL,
-                               stderr=subprocess.DEVNULL) if peer else None
-    try:
-        link = Link(port, clock, suite.decoder, suite.tx_protocol, suite.rx_protocol)
-        outcomes = run_suite(suite, link, clock, options, names)
-    finally:
-        if program is not None:
-            program.terminate()
-            program.wait(10)
-        port.close()
-    return {o.case: o for o in outcomes}
-
-
-def failed(outcomes: Mapping[str, Outcome]) -> set[str]:
-    return {name for name, o in outcomes.items() if o.verdict is Verdict.FAIL}
-
-
 def host_run(url: str) -> dict[str, Outcome]:
     options = {"subclass": "p3dx-sh", "no_motion": False, "confirm": None}
-    return run(host_suite(options), url, options)
+    return run_on(host_suite(options), url, options)
 
 
 class Bench:
@@ -164,12 +138,6 @@ def host_runs(bench: Bench) -> Iterator[dict[str, Future]]:
         yield {name: pool.submit(host_run, url) for name, url in urls.items()}
 
 
-def passed_all(outcomes: Mapping[str, Outcome]) -> None:
-    bad = {n: (o.message, *o.notes) for n, o in outcomes.items()
-           if o.verdict is not Verdict.PASS}
-    assert not bad, bad
-
-
 def test_an_unknown_fault_switch_is_an_error():
     with pytest.raises(ValueError, match="unknown fault.*known: sip_checksum, no_watchdog"):
         PioneerDevice({"fault": ["sip_checksum", "no_sip"]})
@@ -194,7 +162,7 @@ def run_against_mcu(bench: Bench, config: str, options: Mapping[str, Any],
     (its radio on a wire nobody answers: it stays idle, feeding the watchdog)."""
     command = [sys.executable, "-m", "mcu.kinematic", "--pioneer", bench.port("mcu.program"),
                "--radio", bench.port("radio.robot"), "--config", config]
-    return run(device_suite(options), bench.port("mcu.suite"), options, names, command)
+    return run_on(device_suite(options), bench.port("mcu.suite"), options, names, command)
 
 
 @pytest.fixture
@@ -231,7 +199,7 @@ def test_device_suite_fails_a_bad_program(bench, tmp_path, flaw, breaks):
     script.write_text(BAD_PROGRAM)
     wire = "bad1" if flaw == "bad_checksum" else "bad2"
     options = {"watch_time": 2.2}
-    outcomes = run(device_suite(options), bench.port(f"{wire}.suite"), options,
+    outcomes = run_on(device_suite(options), bench.port(f"{wire}.suite"), options,
                    ["sync_sequence", "packets_valid", "watchdog_fed"],
                    [sys.executable, str(script), bench.port(f"{wire}.program"), flaw])
     assert failed(outcomes) == {breaks}

@@ -12,16 +12,15 @@ import threading
 import time
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator, Mapping
-from typing import Any
 
 import pytest
 import serial
 
-from bench.clock import MonotonicClock
 from bench.conformance import pn532 as suites
-from bench.conformance.core import READ_TICK, Link, Outcome, Suite, Verdict, run_suite
+from bench.conformance.core import Outcome, Verdict
 from bench.conformance.table import render
 from tests.conftest import ROOT, ThreadedPanel
+from tests.conformance_helpers import run_on, verdicts
 from wires.pn532 import Ack, Pn532Decoder
 
 pytestmark = pytest.mark.timeout(60)
@@ -78,21 +77,6 @@ def bench(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ThreadedPanel]:
     tp.close()
 
 
-def run(suite: Suite, path: str, options: Mapping[str, Any] | None = None,
-        names: list[str] | None = None) -> dict[str, Outcome]:
-    """The suite's cases on the pty ``path``, by name. Device-role tests start their client
-    with the option ``start_client``, once the suite listens: opening the port flushes
-    what came before, and a client that gets no ACK in time gives up (nfcpy's init)."""
-    clock = MonotonicClock()
-    with serial.Serial(path, suite.baud, timeout=READ_TICK) as port:
-        link = Link(port, clock, suite.decoder, suite.tx_protocol, suite.rx_protocol)
-        return {o.case: o for o in run_suite(suite, link, clock, options, names)}
-
-
-def verdicts(outcomes: Mapping[str, Outcome], verdict: Verdict) -> set[str]:
-    return {name for name, o in outcomes.items() if o.verdict is verdict}
-
-
 def failures(outcomes: Mapping[str, Outcome]) -> dict[str, str]:
     """The failed cases' messages (for an assertion's report)."""
     return {name: o.message for name, o in outcomes.items() if o.verdict is Verdict.FAIL}
@@ -124,7 +108,7 @@ def test_table_macros_give_the_golden_frames():
 def test_host_suite_passes_on_the_emulator_and_restores_the_tag(bench):
     tag = bench.panel.world.tags[UID].ntag
     before = bytes(tag.pages)
-    got = run(suites.host_suite({}), bench.port("good.host"),
+    got = run_on(suites.host_suite({}), bench.port("good.host"),
               {"uid": UID, "write_page": WRITE_PAGE})
     assert verdicts(got, Verdict.FAIL) == set(), failures(got)
     assert verdicts(got, Verdict.SKIP) == NO_TAG_CASES
@@ -136,7 +120,7 @@ def test_host_suite_passes_on_the_emulator_and_restores_the_tag(bench):
 
 
 def test_host_suite_on_an_empty_field(bench):
-    got = run(suites.host_suite({}), bench.port("empty.host"), {"tag": False})
+    got = run_on(suites.host_suite({}), bench.port("empty.host"), {"tag": False})
     assert verdicts(got, Verdict.FAIL) == set(), failures(got)
     assert verdicts(got, Verdict.SKIP) == TAG_CASES
     assert got["in_list_passive_target_none"].verdict is Verdict.PASS
@@ -145,7 +129,7 @@ def test_host_suite_on_an_empty_field(bench):
 def test_fault_switches_fail_exactly_their_cases(bench):
     """no_abort breaks host_ack_aborts; keep_crc the CRC-stripping READ (and nothing else:
     the raw-CRC and write cases clear RxCRCEn themselves)."""
-    got = run(suites.host_suite({}), bench.port("faulty.host"), {"write_page": WRITE_PAGE})
+    got = run_on(suites.host_suite({}), bench.port("faulty.host"), {"write_page": WRITE_PAGE})
     assert verdicts(got, Verdict.FAIL) == {"host_ack_aborts", "read_in_communicate_thru"}, \
         failures(got)
     crc = got["read_in_communicate_thru"]
@@ -201,7 +185,7 @@ def nfcpy_client(path: str, found: list[str]) -> None:
 def test_nfcpy_passes_the_device_suite(bench):
     found: list[str] = []
     client = threading.Thread(target=nfcpy_client, args=(bench.port("nfcpy.client"), found))
-    got = run(suites.device_suite({}), bench.port("nfcpy.chip"), {"start_client": client.start})
+    got = run_on(suites.device_suite({}), bench.port("nfcpy.chip"), {"start_client": client.start})
     client.join(10)
     assert found == ["urn:nfc:ext:pra.io:ft"]
     assert verdicts(got, Verdict.PASS) == DEVICE_CASES, failures(got)
@@ -219,7 +203,7 @@ def test_kinematic_mcu_passes_the_device_suite(bench):
         started.append(subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL,
                                         stderr=subprocess.DEVNULL))
     try:
-        got = run(suites.device_suite({}), bench.port("mcu.chip"),
+        got = run_on(suites.device_suite({}), bench.port("mcu.chip"),
                   {**FAST_DEVICE, "start_client": start})
     finally:
         for mcu in started:
@@ -285,7 +269,7 @@ def test_broken_clients_fail_the_right_cases(bench, fault, failing):
     client = threading.Thread(target=tiny_client, args=(bench.port(f"{fault}.client"), fault,
                                                         stop))
     try:
-        got = run(suites.device_suite({}), bench.port(f"{fault}.chip"),
+        got = run_on(suites.device_suite({}), bench.port(f"{fault}.chip"),
                   {**FAST_DEVICE, "start_client": client.start})
     finally:
         stop.set()
@@ -297,7 +281,7 @@ def test_broken_clients_fail_the_right_cases(bench, fault, failing):
 
 
 def test_device_suite_fails_when_nothing_is_on_the_port(bench):
-    got = run(suites.device_suite({}), bench.port("silent.chip"), {"start_timeout": 0.2},
+    got = run_on(suites.device_suite({}), bench.port("silent.chip"), {"start_timeout": 0.2},
               ["frames_valid", "reads_the_tag"])
     assert verdicts(got, Verdict.FAIL) == {"frames_valid", "reads_the_tag"}
     assert "sent nothing within 0.2 s" in got["frames_valid"].message

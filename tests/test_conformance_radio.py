@@ -13,12 +13,6 @@ tests/test_radio.py.
 
 from __future__ import annotations
 
-import os
-import selectors
-import signal
-import subprocess
-import sys
-import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -26,9 +20,11 @@ import pytest
 
 from bench.clock import MonotonicClock
 from bench.conformance import radio as suite_radio
-from bench.conformance.core import RX, TX, Outcome, Suite, Verdict, run_suite
+from bench.conformance.core import Outcome, Suite, Verdict, run_suite
 from bench.conformance.runner import open_link
-from tests.conftest import ROOT, ThreadedPanel
+from tests.conftest import ThreadedPanel
+from tests.conformance_helpers import failed, received, run_on, sent
+from tests.processes import ModuleProcess
 
 pytestmark = pytest.mark.timeout(90)
 
@@ -76,36 +72,6 @@ world:
 """
 
 
-class Module:
-    """``python -m MODULE ARGS`` as a subprocess; its output is read as it comes."""
-
-    def __init__(self, module: str, *args: str) -> None:
-        self.proc = subprocess.Popen([sys.executable, "-m", module, *args], cwd=ROOT,
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     env={**os.environ, "PYTHONUNBUFFERED": "1"})
-        self.output = ""
-        self._sel = selectors.DefaultSelector()
-        self._sel.register(self.proc.stdout, selectors.EVENT_READ)
-
-    def wait_for(self, text: str, timeout: float = 15.0) -> None:
-        deadline = time.monotonic() + timeout
-        while text not in self.output:
-            left = deadline - time.monotonic()
-            if left <= 0 or not self._sel.select(left):
-                raise AssertionError(f"{text!r} not seen; output:\n{self.output}")
-            chunk = os.read(self.proc.stdout.fileno(), 65536)
-            if not chunk:
-                raise AssertionError(f"{text!r} not seen; exited:\n{self.output}")
-            self.output += chunk.decode()
-
-    def stop(self) -> str:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-        rest, _ = self.proc.communicate(timeout=10)
-        self.output += rest.decode()
-        return self.output
-
-
 class Peers:
     """The bench and the programs on its peer ends, all started at once."""
 
@@ -113,16 +79,17 @@ class Peers:
         self.bench = ThreadedPanel(wiring(), tmp / "run")
         (tmp / "map.txt").write_text(ONE_CELL_MAP)
         (tmp / "kin.yaml").write_text("sync_step: 0.2\nreport: 1.0\n")
-        self.programs = {name: Module("ground.pheromone_server", "--port", self.peer(name),
-                                      "--map", str(tmp / "map.txt"), "--fit", "thesis",
-                                      *extra)
+        self.programs = {name: ModuleProcess("ground.pheromone_server", "--port",
+                                             self.peer(name), "--map", str(tmp / "map.txt"),
+                                             "--fit", "thesis", *extra)
                          for name, extra in SERVERS.items()}
-        self.programs["kin"] = Module("mcu.kinematic", "--pioneer", self.bench.port("base.mcu"),
-                                      "--radio", self.peer("kin"), "--mode", "trail",
-                                      "--config", str(tmp / "kin.yaml"), "--start=-4000,0,0")
-        self.programs["bad"] = Module("tests.programs.radio_client", "--port",
-                                      self.peer("bad"), "--fault", "wrong-rid",
-                                      "--fault", "flood")
+        self.programs["kin"] = ModuleProcess(
+            "mcu.kinematic", "--pioneer", self.bench.port("base.mcu"), "--radio",
+            self.peer("kin"), "--mode", "trail", "--config", str(tmp / "kin.yaml"),
+            "--start=-4000,0,0")
+        self.programs["bad"] = ModuleProcess("tests.programs.radio_client", "--port",
+                                             self.peer("bad"), "--fault", "wrong-rid",
+                                             "--fault", "flood")
         for name in SERVERS:
             self.programs[name].wait_for("serving")
         self.programs["kin"].wait_for("running:")
@@ -133,13 +100,8 @@ class Peers:
     def run(self, name: str, suite: Suite, options: dict,
             names: Sequence[str] = ()) -> dict[str, Outcome]:
         """The suite against the peer of wire ``radio_<name>``, outcomes by case."""
-        clock = MonotonicClock()
-        link = open_link(suite, self.bench.port(f"radio_{name}.suite"), None, clock)
-        try:
-            outcomes = run_suite(suite, link, clock, {**options, "no_motion": False}, names)
-        finally:
-            link.port.close()
-        return {o.case: o for o in outcomes}
+        return run_on(suite, self.bench.port(f"radio_{name}.suite"),
+                      {**options, "no_motion": False}, names)
 
     def close(self) -> None:
         for program in self.programs.values():
@@ -152,20 +114,6 @@ def peers(tmp_path_factory) -> Iterator[Peers]:
     p = Peers(tmp_path_factory.mktemp("radio"))
     yield p
     p.close()
-
-
-def sent(outcome: Outcome) -> list[bytes]:
-    """What the suite wrote in a case, one item per write."""
-    return [e.data for e in outcome.exchanges if e.direction == TX]
-
-
-def received(outcome: Outcome) -> bytes:
-    """Everything the peer sent during a case."""
-    return b"".join(e.data for e in outcome.exchanges if e.direction == RX)
-
-
-def failed(outcomes: dict[str, Outcome]) -> set[str]:
-    return {name for name, o in outcomes.items() if o.verdict is Verdict.FAIL}
 
 
 # --- host role: the pheromone server ---------------------------------------------------------

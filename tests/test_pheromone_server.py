@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import selectors
-import signal
 import subprocess
 import sys
 import time
@@ -18,6 +15,7 @@ from ground.pheromap import PheroMap, save_map
 from ground.pheromone.field import PheromoneField, auto_scale
 from ground.pheromone_server import (PheromoneService, Settings, StopFlag, build, describe,
                                      parse_args, scale_arg, serve, summary)
+from tests.processes import ModuleProcess
 from wires import dle, radio
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -214,34 +212,9 @@ wires:
 """
 
 
-class Program:
-    """The server as a subprocess; its stderr is read line by line."""
-
-    def __init__(self, *args: str) -> None:
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "ground.pheromone_server", *args], cwd=ROOT,
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"})
-        self.output = ""
-        self._sel = selectors.DefaultSelector()
-        self._sel.register(self.proc.stdout, selectors.EVENT_READ)
-
-    def wait_for(self, text: str, timeout: float = 15.0) -> None:
-        deadline = time.monotonic() + timeout
-        while text not in self.output:
-            left = deadline - time.monotonic()
-            if left <= 0 or not self._sel.select(left):
-                raise AssertionError(f"{text!r} not seen; output:\n{self.output}")
-            chunk = os.read(self.proc.stdout.fileno(), 65536)
-            if not chunk:
-                raise AssertionError(f"{text!r} not seen; exited:\n{self.output}")
-            self.output += chunk.decode()
-
-    def stop(self) -> int:
-        self.proc.send_signal(signal.SIGTERM)
-        rest, _ = self.proc.communicate(timeout=10)
-        self.output += rest.decode()
-        return self.proc.returncode
+def Program(*args: str) -> ModuleProcess:
+    """The server as a subprocess."""
+    return ModuleProcess("ground.pheromone_server", *args)
 
 
 def read_exactly(port: serial.Serial, n: int, timeout: float = 5.0) -> bytes:

@@ -27,7 +27,7 @@ from typing import Any
 
 from bench.conformance.core import Case, Context, Suite
 from bench.conformance.table import load_table
-from emulators.ntag import Ntag
+from emulators.ntag import Ntag, parse_uid
 from emulators.rfid_reader import Pn532Device
 from wires import pn532 as p
 from wires.floortag import FloorTag, ndef_end
@@ -203,12 +203,9 @@ def uid_bytes(value: Any) -> bytes:
         octal = f"0{value:o}"
         text = octal if len(octal) == 14 else f"{value:014d}"
     try:
-        uid = bytes.fromhex(text)
+        return parse_uid(text)
     except ValueError:
-        uid = b""
-    if len(uid) != 7:
-        raise ValueError(f"uid {value!r}: 14 hex digits (7 bytes) expected")
-    return uid
+        raise ValueError(f"uid {value!r}: 14 hex digits (7 bytes) expected") from None
 
 
 def _needs_tag(ctx: Context, wanted: bool = True) -> None:
