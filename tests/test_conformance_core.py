@@ -315,3 +315,37 @@ def test_a_seconds_option_is_read_when_the_case_runs(pair) -> None:
     assert ok[0].verdict is Verdict.PASS
     assert unset[0].verdict is Verdict.SKIP
     assert unset[0].message == "option 'wait' is not a number of seconds: None"
+
+
+# --- the command line's usage errors (exit 2) and --list -------------------------------------
+
+@pytest.mark.parametrize("argv, message", [
+    (["beacons", "--role", "device", "--port", "loop://"],
+     "no device-role suite for beacons (roles: host)"),
+    (["radio"], "--port is required (a path or a pyserial URL)"),
+    (["radio", "--port", "loop://", "--case", "nope"], "no case 'nope' in the radio host suite"),
+    (["radio", "--port", "/nonexistent/tty"], "/nonexistent/tty: "),
+])
+def test_usage_errors_exit_2(argv, message, capsys) -> None:
+    from bench.cli import main
+    assert main(["conformance", *argv]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_list_shows_cases_and_options(capsys) -> None:
+    from bench.cli import main
+    assert main(["conformance", "radio", "--list"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("radio (a device on the port: the pheromone server on the radio "
+                          "link); the suite plays the host")
+    assert "  rid_echo: every RID of the option rids gets a reply with its own RID" in out
+    assert "options (--set KEY=VALUE):" in out
+
+
+def test_every_registered_suite_builds_with_its_defaults() -> None:
+    from bench.conformance.registry import SUITES
+    for (wire, role), info in SUITES.items():
+        suite = info.build({"no_motion": True, "confirm": None})
+        assert (suite.wire, suite.role) == (wire, role)
+        assert suite.cases, (wire, role)
+        assert len({c.name for c in suite.cases}) == len(suite.cases), (wire, role)
