@@ -9,6 +9,7 @@ conformance path and the bench path are one code path.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Iterable
 from typing import Any, Mapping, Protocol
 
 from bench.clock import LoopClock
@@ -104,3 +105,19 @@ class DeviceSide:
     @property
     def stats(self) -> dict:
         return getattr(self.owner, "stats", {})
+
+
+def fault_switches(value: Any, known: Iterable[str], kind: str) -> frozenset[str]:
+    """An emulator's ``fault`` option (a name, a list of names, or none) as a set of names.
+
+    Fault switches break a device on purpose, so that a conformance suite can be seen to
+    catch what they break (docs/conformance.md); every switch is off by default. An
+    unknown name is a ValueError that lists the ``known`` ones."""
+    names = [] if value is None else [value] if isinstance(value, str) else list(value)
+    known = tuple(known)
+    unknown = sorted(set(map(str, names)) - set(known))
+    if unknown:
+        raise ValueError(f"{kind}: unknown fault(s) {', '.join(unknown)} "
+                         f"(known: {', '.join(known)})")
+    return frozenset(names)
+

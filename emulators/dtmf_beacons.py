@@ -41,7 +41,7 @@ import numpy as np
 
 from bench.clock import Timer
 from emulators import acoustics, mt8870
-from emulators.base import Device, Port
+from emulators.base import Device, Port, fault_switches
 from wires import dtmf, radio
 from wires.base import FrameError, NeedData
 from wires.dle import DleDecoder
@@ -166,22 +166,12 @@ class _NoCrcCheckDecoder(dtmf.StrobeDecoder):
 BEACON_FAULTS = ("no_crc_check", "fire_ack")
 
 
-def _faults(value: Any) -> frozenset[str]:
-    """The ``fault`` option as a set of names; ValueError for an unknown one."""
-    names = [] if value is None else [value] if isinstance(value, str) else list(value)
-    unknown = sorted(set(names) - set(BEACON_FAULTS))
-    if unknown:
-        raise ValueError(f"dtmf_beacons: unknown fault(s) {', '.join(map(str, unknown))} "
-                         f"(known: {', '.join(BEACON_FAULTS)})")
-    return frozenset(names)
-
-
 class BeaconBus(Device):
     defaults = {"latency": 50e-6, "reply_delay": 0.002, "firmware": 1, "fault": None}
 
     def __init__(self, options=None, world=None, seed: int = 0) -> None:
         super().__init__(options, world, seed)
-        self.faults = _faults(self.options["fault"])
+        self.faults = fault_switches(self.options["fault"], BEACON_FAULTS, "dtmf_beacons")
         self.decoder = (_NoCrcCheckDecoder() if "no_crc_check" in self.faults
                         else dtmf.StrobeDecoder())
         self.stats = {"frames": 0, "fires": 0, "pings": 0, "sets": 0, "invalid": 0,

@@ -9,8 +9,8 @@ or a truncated frame; exception 01 for a function the model does not serve, 03 f
 quantity / byte count / FC05 value, 02 for an address outside the map; broadcast (id 0)
 writes are applied to every module without a reply. A frame ends at t3.5 of silence,
 timed here and reported to the decoder. Standalone: ``python -m emulators.modbus_io
---port PATH|URL [-o baud=19200]``. Two fault switches, ``answer_foreign_ids`` and
-``bad_crc`` (off by default), break the line on purpose for the conformance suite.
+--port PATH|URL [-o baud=19200]``. Two fault switches (option ``fault``,
+:data:`FAULTS`, off by default) break the line on purpose for the conformance suite.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from bench.clock import Timer
-from emulators.base import Device
+from emulators.base import Device, fault_switches
 from emulators.world import World
 from wires import modbus_rtu as mb
 
@@ -33,6 +33,11 @@ MODEL_FUNCTIONS = {
 MODEL_NAMES = {"dio16": ("PRA-7016D", 0x7016), "ai8": ("PRA-7017", 0x7017)}
 FIRMWARE = 0x0100                # 40481 low word; 40482 high word = 0
 DO_BASE, DI_COIL_BASE = 0, 32     # coils 00001.. = DO, 00033.. = DI (M-7000 scheme)
+#: Fault switches (option ``fault``): deliberate breakage a conformance suite must catch
+FAULTS = {
+    "answer_foreign_ids": "a unicast request to any id is served, as the first module would",
+    "bad_crc": "every reply leaves with its two CRC bytes inverted",
+}
 SYSTEM_BASE = 480                 # 40481..40485: firmware lo/hi, name, name, address
 
 
@@ -104,15 +109,14 @@ class ModbusIoDevice(Device):
         "baud": 9600,          # for t3.5 only (a pty has no baud)
         "silence": None,       # seconds that end a frame; default t3.5 at ``baud``
         "reply_delay": 0.0,    # seconds between the end of a request and the reply
-        # fault switches (docs/modbus.md, Fault switches), for conformance suites to catch
-        "answer_foreign_ids": False,   # serve every unicast id, as the first module does
-        "bad_crc": False,              # send every reply with its CRC bytes inverted
+        "fault": [],           # fault switches (FAULTS; docs/modbus.md), none by default
     }
 
     def __init__(self, options: dict[str, Any] | None = None, world: World | None = None,
                  seed: int = 0) -> None:
         super().__init__(options, world if world is not None else World.default(), seed)
         o = self.options
+        self.faults = fault_switches(o["fault"], FAULTS, "modbus_io")
         self.modules = build_modules(o["modules"])
         self.silence = float(o["silence"]) if o["silence"] is not None else t35(int(o["baud"]))
         self.reply_delay = float(o["reply_delay"])
@@ -160,7 +164,7 @@ class ModbusIoDevice(Device):
                     self._serve(module, frame.pdu)
             return
         module = self.modules.get(frame.unit)
-        if module is None and self.options["answer_foreign_ids"] and self.modules:
+        if module is None and "answer_foreign_ids" in self.faults and self.modules:
             module = replace(next(iter(self.modules.values())), unit=frame.unit)
         if module is None:
             self.stats["foreign"] += 1
@@ -173,7 +177,7 @@ class ModbusIoDevice(Device):
 
     def _send(self, data: bytes) -> None:
         self.stats["replies"] += 1
-        if self.options["bad_crc"]:
+        if "bad_crc" in self.faults:
             data = data[:-2] + bytes(b ^ 0xFF for b in data[-2:])
         if self.reply_delay > 0 and self.clock is not None:
             self.clock.call_later(self.reply_delay, self._write, data)

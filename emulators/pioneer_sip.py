@@ -28,7 +28,7 @@ from typing import Any, Callable
 import numpy as np
 
 from bench.clock import Timer
-from emulators.base import Device
+from emulators.base import Device, fault_switches
 from emulators.pioneer.motion import Limits
 from emulators.pioneer.robot import PioneerRobot, SensorModel
 from emulators.robots import BODIES
@@ -101,7 +101,7 @@ class PioneerDevice(Device):
                                   sonar_cycle=float(o["sonar_cycle"]),
                                   sonar_report=o["sonar_report"],
                                   motors_enabled=bool(o["motors_enabled"]))
-        self.faults = _faults(o["fault"])
+        self.faults = fault_switches(o["fault"], FAULTS, "PioneerDevice")
         if "no_watchdog" in self.faults:
             self.robot.watchdog = math.inf
         self.state = "wait"
@@ -335,16 +335,6 @@ class PioneerDevice(Device):
                 timer.cancel()
         self._sip_timer = self._stall_timer = None
         super().detach()
-
-
-def _faults(value: str | list[str] | None) -> frozenset[str]:
-    """The ``fault`` option as a set of known switch names (ValueError otherwise)."""
-    names = [value] if isinstance(value, str) else list(value or [])
-    unknown = sorted(set(names) - set(FAULTS))
-    if unknown:
-        raise ValueError(f"PioneerDevice: unknown fault(s) {', '.join(unknown)} "
-                         f"(known: {', '.join(FAULTS)})")
-    return frozenset(names)
 
 
 def _s32(value: int) -> int:

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from emulators.base import Device
+from emulators.base import Device, fault_switches
 from wires import pn532 as p
 from wires.pn532 import ErrorFrame, InfoFrame, crc_a, encode
 
@@ -32,6 +32,12 @@ from wires.pn532 import ErrorFrame, InfoFrame, crc_a, encode
 #: CRC generation/check enabled; CIU_TxAuto 0x40 as nfcpy reads it back)
 REGISTER_DEFAULTS = {0x6302: 0x80, 0x6303: 0x80, 0x6305: 0x40}
 CIU_TX_MODE, CIU_RX_MODE, CIU_TX_CONTROL, CIU_FIFO_DATA = 0x6302, 0x6303, 0x6304, 0x6339
+#: Fault switches (option ``fault``): a chip that breaks the rules, for the conformance
+#: suite's own tests (docs/rfid_reader.md, "Fault switches")
+FAULTS = {
+    "no_abort": "a host ACK does not cancel the pending response",
+    "keep_crc": "InCommunicateThru always returns the tag's CRC_A",
+}
 REQA = 0x26
 FOREVER = 0xFF
 SENS_RES, SEL_RES = b"\x00\x44", 0x00  # NTAG21x ATQA 0x0044 as the PN532 reports it, SAK 00
@@ -52,15 +58,13 @@ class Pn532Device(Device):
         "fixed": None,  # uid hex of a tag that is always in the field (standalone)
         "bad_frame": "ignore",  # ignore | error: what a bad checksum gets
         "save": True,  # rewrite the world's tag file with what clients wrote, at detach
-        # fault switches (docs/rfid_reader.md, "Fault switches"): a chip that breaks the
-        # rules, for the conformance suite's own tests
-        "no_abort": False,  # a host ACK does not cancel the pending response
-        "keep_crc": False,  # InCommunicateThru always returns the tag's CRC_A
+        "fault": [],  # fault switches (FAULTS; docs/rfid_reader.md), none by default
     }
 
     def __init__(self, options=None, world=None, seed: int = 0) -> None:
         super().__init__(options, world, seed)
         o = self.options
+        self.faults = fault_switches(o["fault"], FAULTS, "rfid_reader")
         off = o["offset"]
         if not (isinstance(off, (list, tuple)) and len(off) == 2
                 and all(isinstance(v, (int, float)) for v in off)):
@@ -148,7 +152,7 @@ class Pn532Device(Device):
 
     def _frame(self, frame: Any) -> None:
         if isinstance(frame, p.Ack):
-            if self._timers and not self.options["no_abort"]:
+            if self._timers and "no_abort" not in self.faults:
                 self.stats["aborted"] += 1
                 self._cancel()
             if self._pending_baud is not None:
@@ -361,7 +365,7 @@ class Pn532Device(Device):
             cmd = cmd[:-2]
         kind, data = self._tag_command(cmd) if self.target is not None else ("silent", b"")
         crc_check = (bool(self.registers.get(CIU_RX_MODE, 0) & 0x80)
-                     and not self.options["keep_crc"])
+                     and "keep_crc" not in self.faults)
         if kind == "silent":
             out = bytes([p.STATUS_TIMEOUT])
         elif kind in ("ack", "nak"):  # 4-bit frames: a CRC error while RxCRCEn is on

@@ -349,3 +349,18 @@ def test_every_registered_suite_builds_with_its_defaults() -> None:
         assert (suite.wire, suite.role) == (wire, role)
         assert suite.cases, (wire, role)
         assert len({c.name for c in suite.cases}) == len(suite.cases), (wire, role)
+
+
+@pytest.mark.parametrize("kind, known", [
+    ("pioneer_sip", "sip_checksum, no_watchdog"),
+    ("modbus_io", "answer_foreign_ids, bad_crc"),
+    ("rfid_reader", "no_abort, keep_crc"),
+    ("dtmf_beacons", "no_crc_check, fire_ack"),
+])
+def test_every_emulator_names_its_fault_switches(kind, known) -> None:
+    from emulators.registry import device_class
+    from emulators.world import World
+    device = device_class(kind)
+    assert device({}, World.default()).faults == frozenset()   # all off by default
+    with pytest.raises(ValueError, match=rf"unknown fault\(s\) nope \(known: {known}\)"):
+        device({"fault": ["nope"]}, World.default())

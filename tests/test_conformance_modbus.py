@@ -37,8 +37,8 @@ wires:
          ends: {suite: {kind: pty}, master: {kind: pty}}}
 emulators:
   io: {kind: modbus_io, port: io.dev}
-  foreign: {kind: modbus_io, port: foreign.dev, options: {answer_foreign_ids: true}}
-  badcrc: {kind: modbus_io, port: badcrc.dev, options: {bad_crc: true}}
+  foreign: {kind: modbus_io, port: foreign.dev, options: {fault: [answer_foreign_ids]}}
+  badcrc: {kind: modbus_io, port: badcrc.dev, options: {fault: [bad_crc]}}
 """
 
 # docs/modbus.md (FC 11, system block); research notes §2 (exceptions, requests)
@@ -104,11 +104,12 @@ def failed_cases(root: ET.Element) -> set[str]:
 
 
 def test_answering_foreign_ids_fails_only_the_foreign_id_case(bench, tmp_path, capsys):
-    status, root = cli(bench.port("foreign.suite"), tmp_path)
+    # a wider silence window: the wrong reply must land in it even on a busy host
+    status, root = cli(bench.port("foreign.suite"), tmp_path, "silence_wait=0.3")
     assert status == 1
     assert failed_cases(root) == {"foreign_id_is_ignored"}
     out = capsys.readouterr().out
-    assert "expected silence for 0.1 s, got 63 03 02 01 00" in out  # id 99 = 0x63 answered
+    assert "expected silence for 0.3 s, got 63 03 02 01 00" in out  # id 99 = 0x63 answered
 
 
 def test_bad_reply_crcs_fail_every_case_that_expects_a_reply(bench, tmp_path):

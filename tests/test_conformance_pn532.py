@@ -45,8 +45,8 @@ wires:
   radio: {{baud: 9600, protocol: radio, ends: {{robot: {PTY}, ground: {PTY}}}}}
 emulators:
   good: {{kind: rfid_reader, port: good.reader, options: {{fixed: "{UID}"}}}}
-  faulty: {{kind: rfid_reader, port: faulty.reader, options: {{fixed: "{UID}", no_abort: true,
-           keep_crc: true}}}}
+  faulty: {{kind: rfid_reader, port: faulty.reader, options: {{fixed: "{UID}",
+           fault: [no_abort, keep_crc]}}}}
   empty: {{kind: rfid_reader, port: empty.reader}}
   pioneer: {{kind: pioneer_sip, port: base.robot}}
 world:

@@ -44,6 +44,8 @@ TARGET_ANSWERED = h("10 02 10 10  FE 01 00 00 00 00  10 03")  # any-opcode: 0xFE
 
 # latency: twice the default bound, as this machine's load is not the server's doing
 HOST_OPTIONS = {"reply": [98, 42], "reply_timeout": 0.3, "latency": 0.1}
+# a faulty server's wrong reply must fall inside the silence window, even on a busy host
+FAULT_OPTIONS = {**HOST_OPTIONS, "silence": 0.5}
 DEVICE_OPTIONS = {"window": 1.0, "target": [4000, 0, 0], "start_within": 6.0}
 SERVERS = {"plain": (), "unstuffed": ("--fault", "unstuffed"),
            "anyop": ("--fault", "any-opcode")}
@@ -147,7 +149,7 @@ def test_the_unstuffed_fault_fails_the_cases_with_a_10_in_the_reply(peers):
 
 
 def test_the_any_opcode_fault_fails_the_cases_of_other_opcodes(peers):
-    outcomes = peers.run("anyop", suite_radio.host_suite(HOST_OPTIONS), HOST_OPTIONS)
+    outcomes = peers.run("anyop", suite_radio.host_suite(FAULT_OPTIONS), FAULT_OPTIONS)
     assert failed(outcomes) == {"unknown_opcode", "robot_traffic_ignored"}
     assert received(outcomes["robot_traffic_ignored"]) == TARGET_ANSWERED
     assert "step 2: expected silence" in outcomes["robot_traffic_ignored"].message

@@ -57,6 +57,7 @@ HOST_OPTIONS: dict[str, Any] = {
     "reply": None,               # [PL, PR] the server must answer at that pose; null: any
     "reply_timeout": 0.5,        # s: the longest wait for a reply
     "latency": 0.05,             # s the server may add to the wire time of query + reply
+    "silence": 0.2,              # s a frame the server must not answer is listened after
 }
 
 DEVICE_OPTIONS: dict[str, Any] = {
