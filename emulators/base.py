@@ -23,6 +23,21 @@ class Port(Protocol):
     def write(self, data: bytes) -> None: ...
 
 
+class CollectingPort:
+    """A port that keeps what a device writes: all of it in ``out``, each write in
+    ``writes``. For running a device's logic outside a bench (a conformance suite that
+    answers through an emulator's own code, the tests)."""
+
+    def __init__(self, name: str = "collect") -> None:
+        self.name = name
+        self.out = bytearray()
+        self.writes: list[bytes] = []
+
+    def write(self, data: bytes) -> None:
+        self.writes.append(bytes(data))
+        self.out += data
+
+
 class Device(ABC):
     """An emulated device. ``options`` come from the ``emulators:`` entry of the wiring;
     ``world`` is the bench's shared world model; ``seed`` seeds the device's randomness.

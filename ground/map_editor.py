@@ -415,14 +415,25 @@ def render_png(pmap: PheroMap, out: str, title: str, trajectory: Trajectory | No
     if trajectory is not None:
         handles.extend(_plot_trajectory(ax, trajectory))
         left, right, bottom, top = _grown((left, right, bottom, top), trajectory)
-    ax.set_xlim(left, right)
-    ax.set_ylim(bottom, top)
+    save_plot(fig, ax, (left, right, bottom, top), title, out, dpi, handles)
+
+
+def save_plot(fig, ax, limits: tuple[float, float, float, float] | None, title: str,
+              out: str, dpi: int, handles: list | None = None) -> None:
+    """Finish a map plot in metres (limits left, right, bottom, top, or None to keep
+    matplotlib's; equal aspect, axis labels, title, the legend if there is one) and write
+    it as a PNG."""
+    if limits is not None:
+        ax.set_xlim(limits[0], limits[1])
+        ax.set_ylim(limits[2], limits[3])
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(title)
     if handles:
         ax.legend(handles=handles, loc="upper right", fontsize="small")
+    elif handles is None and ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper right", fontsize="small")
     fig.savefig(out, dpi=dpi, format="png")
 
 
@@ -636,15 +647,8 @@ def render_tags_png(tags: Sequence[Tag], room: Sequence[float], out: str, title:
                   zorder=5)
         handles.append(Line2D([], [], color="tab:orange", label="look-ahead"))
     margin = 0.02 * max(right - left, top - bottom)
-    ax.set_xlim(left - margin, right + margin)
-    ax.set_ylim(bottom - margin, top + margin)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title(title)
-    if handles:
-        ax.legend(handles=handles, loc="upper right", fontsize="small")
-    fig.savefig(out, dpi=dpi, format="png")
+    save_plot(fig, ax, (left - margin, right + margin, bottom - margin, top + margin), title,
+              out, dpi, handles)
 
 
 # -- commands ---------------------------------------------------------------------------------

@@ -10,20 +10,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from bench.simulation import Simulation
+from emulators.base import CollectingPort
 from emulators.pioneer_sip import PioneerDevice
 from emulators.world import World
 from wires.arcos import PacketDecoder, encode_command
 from wires.arcos_server import Sip, decode_server
-
-
-class CollectingPort:
-    name = "test"
-
-    def __init__(self) -> None:
-        self.out = bytearray()
-
-    def write(self, data: bytes) -> None:
-        self.out += data
 
 
 @dataclass

@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 
 from bench.clock import VirtualClock
 from bench.experiment.beacons import accuracy, drift
+from emulators.base import CollectingPort
 from emulators.dtmf_beacons import BeaconBus
 from emulators.world import World
 from tests.conftest import ROOT
@@ -156,16 +157,9 @@ def bus() -> tuple[BeaconBus, list[bytes], VirtualClock]:
                                "robots": {}})
     device = BeaconBus({}, world)
     clock = VirtualClock()
-    written: list[bytes] = []
-
-    class Port:
-        name = "test"
-
-        def write(self, data: bytes) -> None:
-            written.append(data)
-
-    device.attach(Port(), clock)  # type: ignore[arg-type]
-    return device, written, clock
+    port = CollectingPort()
+    device.attach(port, clock)
+    return device, port.writes, clock
 
 
 def test_bad_strobe_frames_are_counted_and_never_answered():

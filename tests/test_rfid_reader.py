@@ -16,6 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bench.clock import VirtualClock
+from emulators.base import CollectingPort
 from emulators.ntag import Ntag
 from emulators.physics import Pose
 from emulators.rfid_reader import Pn532Device
@@ -31,16 +32,6 @@ UID = "04A1B2C3D4E5F6"
 ACK = "0000FF00FF00"
 TAG = {"uid": UID, "at": [0, 150], "x": 1200, "y": -350, "look": [1500, -350],
        "pheromone": 200}
-
-
-class CollectingPort:
-    name = "test"
-
-    def __init__(self) -> None:
-        self.out = bytearray()
-
-    def write(self, data: bytes) -> None:
-        self.out += data
 
 
 class Rig:

@@ -6,6 +6,7 @@ import time
 
 import pytest
 
+from emulators.base import CollectingPort
 from emulators.registry import device_class
 from emulators.voice import VoiceConverter, VoicePc
 from emulators.world import World
@@ -41,20 +42,10 @@ class Timer:
         self.cancelled = True
 
 
-class Port:
-    name = "test"
-
-    def __init__(self):
-        self.written = b""
-
-    def write(self, data):
-        self.written += data
-
-
 def converter(**options):
     world, clock = World(), FakeClock()
     conv = VoiceConverter(options, world)
-    conv.attach(Port(), clock)
+    conv.attach(CollectingPort(), clock)
     return conv, world.signals, clock
 
 
@@ -102,11 +93,11 @@ def test_unknown_and_overlong_lines_are_counted_and_ignored():
 
 def test_voice_pc_writes_command_lines():
     pc = VoicePc({"commands": ["STOP"], "terminator": "\n"})
-    port = Port()
+    port = CollectingPort()
     pc.say("STOP")  # not attached yet
     pc.attach(port, FakeClock())
     pc.say("STOP")
-    assert port.written == b"STOP\n"
+    assert port.out == b"STOP\n"
     assert pc.stats["said"] == 1 and pc.stats["not_attached"] == 1
     with pytest.raises(ValueError, match="not one of its commands"):
         pc.say("GO")

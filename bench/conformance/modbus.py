@@ -24,6 +24,7 @@ from typing import Any
 
 from bench.conformance.core import Case, Context, Suite
 from bench.conformance.table import load_table
+from emulators.base import CollectingPort
 from emulators.modbus_io import ModbusIoDevice, t35
 from wires import modbus_rtu as mb
 
@@ -195,18 +196,6 @@ def host_suite(options: Mapping[str, Any]) -> Suite:
 
 # --- device role: the suite plays the modules ---------------------------------------------
 
-class _Capture:
-    """The emulator's port: keeps what it writes."""
-
-    name = "conformance"
-
-    def __init__(self) -> None:
-        self.data = bytearray()
-
-    def write(self, data: bytes) -> None:
-        self.data += data
-
-
 class Modules:
     """The module ids the suite answers for, served by the ``modbus_io`` emulator's own
     code (so the answers are those docs/modbus.md documents)."""
@@ -214,17 +203,17 @@ class Modules:
     def __init__(self, dio16: Sequence[int], ai8: Sequence[int]) -> None:
         spec = {**{u: {"model": "dio16"} for u in dio16}, **{u: {"model": "ai8"} for u in ai8}}
         self.device = ModbusIoDevice({"modules": spec})
-        self.port = _Capture()
+        self.port = CollectingPort("conformance")
         self.device.port = self.port
         self.ids = frozenset(spec)
 
     def answer(self, frame: mb.Frame) -> bytes:
         """The reply to ``frame`` (b"" for a broadcast or another id)."""
-        self.port.data.clear()
+        self.port.out.clear()
         self.device.receive(frame.encode())
         self.device.decoder.gap()       # a function the length table does not know
         self.device.receive(b"")
-        return bytes(self.port.data)
+        return bytes(self.port.out)
 
 
 @dataclass

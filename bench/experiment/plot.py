@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ground.map_editor import extent_m, map_rgb
+from ground.map_editor import extent_m, map_rgb, save_plot
 from ground.pheromap import PheroMap
 
 __all__ = ["trajectory_png"]
@@ -95,6 +95,7 @@ def trajectory_png(out: str, *, title: str, pmap: PheroMap | None = None,
                     arrowprops={"arrowstyle": "-|>", "color": "black", "linewidth": 1.5})
         keep(np.array([[x, y], [x + dx, y + dy]]))
 
+    limits = None
     if xs:
         allx, ally = np.concatenate(xs), np.concatenate(ys)
         pad = 0.0 if pmap is not None else MARGIN_M
@@ -106,12 +107,5 @@ def trajectory_png(out: str, *, title: str, pmap: PheroMap | None = None,
             hi_x += MARGIN_M if hi_x > right else 0.0
             lo_y -= MARGIN_M if lo_y < bottom else 0.0
             hi_y += MARGIN_M if hi_y > top else 0.0
-        ax.set_xlim(lo_x, hi_x)
-        ax.set_ylim(lo_y, hi_y)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title(title)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="upper right", fontsize="small")
-    fig.savefig(out, dpi=100)
+        limits = (lo_x, hi_x, lo_y, hi_y)
+    save_plot(fig, ax, limits, title, out, 100)
