@@ -141,6 +141,10 @@ class Decoder(abc.ABC, Generic[F]):
         while (frame := self.next_frame()) is not NEED_DATA:
             yield frame
 
+    def gap(self) -> None:
+        """The line has been silent (a burst ended). Nothing for most codecs; those framed
+        by silence (MODBUS RTU's t3.5) close the bytes buffered so far."""
+
     @abc.abstractmethod
     def _parse(self, buf: bytearray) -> F | NeedData:
         """Take one frame off the front of ``buf``; see the class docstring."""

@@ -188,9 +188,7 @@ def describe(protocol: str, data: bytes) -> list[str]:
     info = PROTOCOLS.get(protocol, PROTOCOLS["raw"])
     decoder = info.decoder()
     decoder.feed(data)
-    end_of_burst = getattr(decoder, "gap", None)
-    if end_of_burst is not None:   # gap-framed codecs (MODBUS RTU): a burst ends in silence
-        end_of_burst()
+    decoder.gap()   # a burst ends in silence: a gap-framed codec closes its segment
     lines = [info.annotate(frame) for frame in decoder.frames()]
     if decoder.stats.errors:
         lines.append(f"{decoder.stats.errors} decoding error(s), the last: "
