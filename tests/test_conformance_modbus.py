@@ -190,7 +190,8 @@ def run_master(bench, kind: str) -> dict[str, Outcome]:
     suite = device_suite(QUICK_DEVICE)
     clock = MonotonicClock()
     with serial.Serial(bench.port("line.suite"), 9600) as port:
-        link = Link(port, clock, suite.decoder, suite.tx_protocol, suite.rx_protocol)
+        link = Link(port, clock, suite.decoder, suite.tx_protocol, suite.rx_protocol,
+                    suite.read_tick)
         proc = subprocess.Popen(master_command(kind, bench.port("line.master")), cwd=ROOT,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:

@@ -68,17 +68,19 @@ class Link:
 
     ``decoder`` (a factory) decodes what the port sends for :meth:`frames`; ``tx_protocol``
     and ``rx_protocol`` name the ``wires.registry`` codecs that annotate each direction in
-    failure reports."""
+    failure reports; ``tick`` is how long one read may block (the resolution of every
+    wait)."""
 
     def __init__(self, port: Port, clock: Clock,
                  decoder: Callable[[], Decoder[Any]] | None = None,
-                 tx_protocol: str = "raw", rx_protocol: str = "raw") -> None:
+                 tx_protocol: str = "raw", rx_protocol: str = "raw",
+                 tick: float = READ_TICK) -> None:
         self.port, self.clock = port, clock
         self._new_decoder = decoder
         self.decoder = decoder() if decoder else None
         self.tx_protocol, self.rx_protocol = tx_protocol, rx_protocol
         self.transcript: list[Exchange] = []
-        self.port.timeout = READ_TICK
+        self.port.timeout = tick
 
     # --- raw bytes ---
     def send(self, data: bytes) -> float:
@@ -244,7 +246,8 @@ class Suite:
     ``role`` is the role the suite plays (``host`` or ``device``); ``baud`` the line's rate;
     ``decoder`` decodes what the port sends; ``tx_protocol``/``rx_protocol`` annotate each
     direction; ``options`` are the defaults of the suite's options (the CLI's ``--set``);
-    ``before_each`` runs before every case (typically :meth:`Link.quiet`)."""
+    ``before_each`` runs before every case (typically :meth:`Link.quiet`); ``read_tick`` is
+    the link's read resolution (finer for a wire timed by silences: MODBUS RTU's t3.5)."""
 
     wire: str
     role: str
@@ -256,6 +259,7 @@ class Suite:
     rx_protocol: str = "raw"
     options: Mapping[str, Any] = field(default_factory=dict)
     before_each: Callable[[Context], None] | None = None
+    read_tick: float = READ_TICK
 
     def case(self, name: str) -> Case:
         for c in self.cases:

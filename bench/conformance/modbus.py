@@ -426,11 +426,6 @@ def _again(held: Segment, segments: list[Segment]) -> Segment | None:
     return next((s for s in later if s.data == held.data), None)
 
 
-def _fine_reads(ctx: Context) -> None:
-    """Read the port every millisecond: the framework's tick is coarser than t3.5."""
-    ctx.link.port.timeout = FINE_TICK
-
-
 def device_suite(options: Mapping[str, Any]) -> Suite:
     """The modules' side: a master on the port is watched while the suite answers."""
     opts = {**DEVICE_OPTIONS, **options}
@@ -450,4 +445,4 @@ def device_suite(options: Mapping[str, Any]) -> Suite:
     return Suite("modbus", "device", "The suite plays MODBUS RTU I/O modules (dio16 and ai8 "
                  "ids, answering as the emulator does) and judges the master on the port.",
                  int(opts["baud"]), cases, tx_protocol="modbus", rx_protocol="modbus",
-                 options=DEVICE_OPTIONS, before_each=_fine_reads)
+                 options=DEVICE_OPTIONS, read_tick=FINE_TICK)

@@ -11,7 +11,7 @@ import serial
 import yaml
 
 from bench.clock import MonotonicClock
-from bench.conformance.core import READ_TICK, Link, Suite, passed, run_suite
+from bench.conformance.core import Link, Suite, passed, run_suite
 from bench.conformance.registry import DEVICE, HOST, ROLES, SUITES, WIRES
 from bench.conformance.report import junit_xml, text_report
 
@@ -42,9 +42,10 @@ def asker(yes: bool) -> Callable[[str], bool]:
 
 
 def open_link(suite: Suite, url: str, baud: int | None, clock: MonotonicClock) -> Link:
-    port = serial.serial_for_url(url, baudrate=baud or suite.baud, timeout=READ_TICK,
+    port = serial.serial_for_url(url, baudrate=baud or suite.baud, timeout=suite.read_tick,
                                  write_timeout=2.0)
-    return Link(port, clock, suite.decoder, suite.tx_protocol, suite.rx_protocol)
+    return Link(port, clock, suite.decoder, suite.tx_protocol, suite.rx_protocol,
+                suite.read_tick)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
