@@ -147,7 +147,8 @@ while True:
 # Literal frames from the research notes: read 8 DI of id 1, the same with a zero CRC, and
 # a broadcast FC 05 of coil 7. "bad_crc" sends every other request with the zero CRC;
 # "no_gap" writes the broadcast and the read in one go (no silence between them);
-# "no_wait" sends a request every 30 ms whether the reply has come or not.
+# "no_wait" sends a request every 30 ms whether the reply has come or not, keeping only the
+# line's silence (10 ms without a byte, over t3.5) so that it breaks no other rule.
 BAD_MASTER = """
 import sys, time, serial
 READ, BAD = bytes.fromhex("01 02 00 00 00 08 79 cc"), bytes.fromhex("01 02 00 00 00 08 00 00")
@@ -157,9 +158,11 @@ n = 0
 while True:
     n += 1
     if sys.argv[2] == "no_wait":
+        port.timeout = 0.01
+        while port.read(64):    # until the line has been quiet for 10 ms
+            pass
         port.write(READ)
         time.sleep(0.03)
-        port.reset_input_buffer()
         continue
     if sys.argv[2] == "bad_crc":
         port.write(BAD if n % 2 else READ)
