@@ -174,11 +174,13 @@ scenario:
   - {at: 0.2, set: door, value: 1, for: 0.2}
 """)
 
-    def signals():
-        return tp.call(lambda: dict(tp.panel.world.signals))
+    def state():
+        """The door and the count of actions done, read together on the bench's loop."""
+        return tp.call(lambda: (tp.panel.world.signals.get("door"),
+                                tp.panel.scenario.status()["done"]))
 
-    assert poll(signals, lambda s: s.get("door") == 1).get("door") == 1
-    assert poll(signals, lambda s: tp.panel.scenario.status()["done"] == 3).get("door") == 0
+    assert poll(state, lambda s: s[0] == 1)[0] == 1
+    assert poll(state, lambda s: s[1] == 3) == (0, 3)
 
 
 def start_panel(text: str, run_dir) -> None:
