@@ -23,6 +23,19 @@ from emulators.registry import KINDS
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def poll(read, ok, timeout: float = 5.0, every: float = 0.005):
+    """``read()`` until ``ok(value)``; the last value on timeout, for the assert to show.
+
+    For state the bench changes on its own clock (a scenario, a pulse); where a port can
+    be read with a timeout, that is the better wait."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = read()
+        if ok(value) or time.monotonic() > deadline:
+            return value
+        time.sleep(every)
+
+
 class ThreadedPanel:
     """A Panel on its own event loop thread, so tests can do blocking port I/O."""
 
@@ -104,6 +117,16 @@ class BenchProcess:
             *lines, self._partial = (self._partial + chunk).split(b"\n")
             self.output.extend(line.decode() + "\n" for line in lines)
         raise AssertionError(f"{text!r} not seen; output so far:\n{''.join(self.output)}")
+
+    def wait_for_log(self, program: str, text: str, timeout: float = 15.0) -> str:
+        """The log of ``program`` (``logs/PROGRAM.log``) once it holds ``text``."""
+        path = self.run_dir / "logs" / f"{program}.log"
+
+        def content() -> str:
+            return path.read_text() if path.exists() else ""
+        found = poll(content, lambda c: text in c, timeout, every=0.05)
+        assert text in found, f"{text!r} not in {path}:\n{found}"
+        return found
 
     def finish(self, timeout: float = 20.0) -> int:
         rest, _ = self.proc.communicate(timeout=timeout)

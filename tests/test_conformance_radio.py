@@ -42,8 +42,9 @@ REPLY_FAR = h("10 02 10 10  83 01 00 00 00 00  10 03")  # 4 m off the map: nothi
 TARGET_RID1 = h("10 02 10 10  FE 01 88 13 AC 0D 2D 00  10 03")  # DefineTarget 5000, 3500, 45
 TARGET_ANSWERED = h("10 02 10 10  FE 01 00 00 00 00  10 03")  # any-opcode: 0xFE|0x80 = 0xFE
 
-# latency: twice the default bound, as this machine's load is not the server's doing
-HOST_OPTIONS = {"reply": [98, 42], "reply_timeout": 0.3, "latency": 0.1}
+# latency: the robot's reply budget (150 ms) rather than the default 50 ms, as the test
+# host's load is not the server's doing; the figures are in the case's note
+HOST_OPTIONS = {"reply": [98, 42], "reply_timeout": 0.3, "latency": 0.15}
 # a faulty server's wrong reply must fall inside the silence window, even on a busy host
 FAULT_OPTIONS = {**HOST_OPTIONS, "silence": 0.5}
 DEVICE_OPTIONS = {"window": 1.0, "target": [4000, 0, 0], "start_within": 6.0}
@@ -75,33 +76,42 @@ world:
 
 
 class Peers:
-    """The bench and the programs on its peer ends, all started at once."""
+    """The bench, and the programs on its peer ends. The servers start at once; a client
+    starts when its suite first runs, so the host cases' latency is measured on a host
+    without the clients' load."""
 
     def __init__(self, tmp: Path) -> None:
         self.bench = ThreadedPanel(wiring(), tmp / "run")
         (tmp / "map.txt").write_text(ONE_CELL_MAP)
         (tmp / "kin.yaml").write_text("sync_step: 0.2\nreport: 1.0\n")
-        self.programs = {name: ModuleProcess("ground.pheromone_server", "--port",
-                                             self.peer(name), "--map", str(tmp / "map.txt"),
-                                             "--fit", "thesis", *extra)
-                         for name, extra in SERVERS.items()}
-        self.programs["kin"] = ModuleProcess(
-            "mcu.kinematic", "--pioneer", self.bench.port("base.mcu"), "--radio",
-            self.peer("kin"), "--mode", "trail", "--config", str(tmp / "kin.yaml"),
-            "--start=-4000,0,0")
-        self.programs["bad"] = ModuleProcess("tests.programs.radio_client", "--port",
-                                             self.peer("bad"), "--fault", "wrong-rid",
-                                             "--fault", "flood")
-        for name in SERVERS:
-            self.programs[name].wait_for("serving")
-        self.programs["kin"].wait_for("running:")
+        self.commands: dict[str, tuple[tuple[str, ...], str]] = {
+            name: (("ground.pheromone_server", "--port", self.peer(name), "--map",
+                    str(tmp / "map.txt"), "--fit", "thesis", *extra), "serving")
+            for name, extra in SERVERS.items()}
+        self.commands["kin"] = (
+            ("mcu.kinematic", "--pioneer", self.bench.port("base.mcu"), "--radio",
+             self.peer("kin"), "--mode", "trail", "--config", str(tmp / "kin.yaml"),
+             "--start=-4000,0,0"), "running:")
+        self.commands["bad"] = (("tests.programs.radio_client", "--port", self.peer("bad"),
+                                 "--fault", "wrong-rid", "--fault", "flood"), "")
+        self.programs: dict[str, ModuleProcess] = {}
+        started = [self.start(name) for name in SERVERS]
+        for name, program in zip(SERVERS, started):
+            program.wait_for(self.commands[name][1])
+
+    def start(self, name: str) -> ModuleProcess:
+        """The program on wire ``radio_<name>``, started if it is not yet running."""
+        if name not in self.programs:
+            self.programs[name] = ModuleProcess(*self.commands[name][0])
+        return self.programs[name]
 
     def peer(self, name: str) -> str:
         return self.bench.port(f"radio_{name}.peer")
 
     def run(self, name: str, suite: Suite, options: dict,
             names: Sequence[str] = ()) -> dict[str, Outcome]:
-        """The suite against the peer of wire ``radio_<name>``, outcomes by case."""
+        """The suite against the peer of wire ``radio_<name>`` (ready), outcomes by case."""
+        self.start(name).wait_for(self.commands[name][1])
         return run_on(suite, self.bench.port(f"radio_{name}.suite"),
                       {**options, "no_motion": False}, names)
 

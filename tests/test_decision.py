@@ -310,23 +310,13 @@ def capture(run_dir: Path, wire: str) -> list[dict]:
     return [json.loads(line) for line in lines[1:] if line.strip()]
 
 
-def wait_for_file_text(path: Path, text: str, timeout: float) -> str:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        content = path.read_text() if path.exists() else ""
-        if text in content:
-            return content
-        time.sleep(0.1)  # the program's log file: there is nothing to wait on
-    raise AssertionError(f"{text!r} not in {path}:\n{content}")
-
-
 def test_doorbell_on_a_bench_sends_one_target(bench_process, tmp_path):
     program = tmp_path / "doorbell.bin"
     program.write_bytes(DOORBELL)
     bp = bench_process(bench_wiring(program, modules=True, timeout=0.5))  # a loaded host
     bp.wait_for("bench up")
     log = bp.run_dir / "logs" / "decision.log"
-    wait_for_file_text(log, "move: target x=5000 y=3500 heading=45", timeout=30)
+    bp.wait_for_log("decision", "move: target x=5000 y=3500 heading=45", timeout=30)
     time.sleep(1.0)  # nothing more may follow
     bp.proc.terminate()
     assert bp.finish() == 0
@@ -351,9 +341,9 @@ def test_silent_modules_raise_a_comm_fault_and_the_cycle_goes_on(bench_process, 
                        .replace("  - {at: 2.0, set: io1.di0, value: 1, for: 0.3}\n", ""))
     bp.wait_for("bench up")
     log = bp.run_dir / "logs" / "decision.log"
-    wait_for_file_text(log, "comm fault: module 1", timeout=10)
-    wait_for_file_text(log, "comm fault: module 2", timeout=10)
-    wait_for_file_text(log, "faults (comm fault)", timeout=10)
+    bp.wait_for_log("decision", "comm fault: module 1", timeout=10)
+    bp.wait_for_log("decision", "comm fault: module 2", timeout=10)
+    bp.wait_for_log("decision", "faults (comm fault)", timeout=10)
     bp.proc.terminate()
     assert bp.finish() == 0
     text = log.read_text()
@@ -385,13 +375,13 @@ def test_a_module_unplugged_mid_run_faults_and_recovers(bench_process, tmp_path)
     bp = bench_process(bench_wiring(program, modules=True, timeout=0.3))
     bp.wait_for("bench up")
     log = bp.run_dir / "logs" / "decision.log"
-    wait_for_file_text(log, "cycles", timeout=10)  # a first summary: it is polling
+    bp.wait_for_log("decision", "cycles", timeout=10)  # a first summary: it is polling
     fault = subprocess.run([sys.executable, "-m", "bench", "fault", "bus", "--unplug", "2",
                             "--run-dir", str(bp.run_dir)], capture_output=True, text=True,
                            timeout=30, cwd=ROOT)
     assert fault.returncode == 0, fault.stderr
-    wait_for_file_text(log, "comm fault: module 1", timeout=10)
-    wait_for_file_text(log, "comm restored: module 1", timeout=15)
+    bp.wait_for_log("decision", "comm fault: module 1", timeout=10)
+    bp.wait_for_log("decision", "comm restored: module 1", timeout=15)
     bp.proc.terminate()
     assert bp.finish() == 0
     text = log.read_text()
@@ -415,7 +405,7 @@ def test_with_a_person_moving_in_the_watched_room_no_target_is_sent(bench_proces
     bp = bench_process(bench_wiring(program, modules=True, timeout=0.5) + WATCHED_ROOM)
     bp.wait_for("bench up")
     log = bp.run_dir / "logs" / "decision.log"
-    wait_for_file_text(log, "cycles", timeout=10)
+    bp.wait_for_log("decision", "cycles", timeout=10)
     # the ring is at 2 s; its 15 s watch ends at 17 s: wait past it
     deadline = time.monotonic() + 19.0
     while time.monotonic() < deadline:

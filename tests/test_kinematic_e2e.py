@@ -118,8 +118,7 @@ def test_go_to_goal_around_one_obstacle(bench_process, tmp_path):
   timeout: 80
   radio: radio""", "goal", start="-2000,0,0"))
     bp.wait_for("bench up")
-    bp.wait_for("kinematic: started")
-    time.sleep(2.0)  # the MCU's start-up (5 steps, ≤ 0.2 s each); a goal before it is lost
+    bp.wait_for_log("kinematic", "running:")  # its ports are open: a goal is not lost
     send_target(bp.run_dir, 2500, 0)
     assert bp.finish(timeout=90) == 0, "".join(bp.output)
     s = summary(bp.run_dir)
@@ -142,7 +141,7 @@ def corridor_run(bench_process, tmp_path, start_x: int, goal_x: int, mode: str,
   timeout: 90
   radio: radio""", mode, server=server, start=f"{start_x},0,0"))
     bp.wait_for("bench up")
-    time.sleep(2.0)  # the MCU's start-up (5 steps, ≤ 0.2 s each); a goal before it is lost
+    bp.wait_for_log("kinematic", "running:")  # its ports are open: a goal is not lost
     send_target(bp.run_dir, goal_x, 0)
     return bp
 
@@ -223,7 +222,9 @@ def test_program_drives_a_tcp_emulator(tmp_path, socat_pair):
                                 "goal", "--config", str(tmp_path / "kin.yaml")], cwd=ROOT,
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         with serial.Serial(ground_end, 9600, timeout=0.5) as ground:
-            time.sleep(2.0)  # start-up
+            for line in kin.stdout:  # its ports are open once it says so
+                if "running:" in line:
+                    break
             ground.write(radio.frame(radio.DefineTarget(1, 1000, 0, 0)))
             sent = time.monotonic()
             got = b""

@@ -4,7 +4,6 @@ as a program on a bench (real ptys), and the thesis 3.5.2 / 5.3.2 figures."""
 from __future__ import annotations
 
 import json
-import time
 
 import pytest
 
@@ -83,7 +82,7 @@ goal:
 """
     bp = bench_process(wiring)
     bp.wait_for("bench up")
-    time.sleep(2.0)  # the MCU's start-up
+    bp.wait_for_log("kinematic", "running:")  # its ports are open: a goal is not lost
     ports = json.loads((bp.run_dir / "bench.json").read_text())["ports"]
     import serial
     with serial.serial_for_url(ports["radio.ground"], 9600) as ground:

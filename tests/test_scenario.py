@@ -4,7 +4,6 @@ import asyncio
 import subprocess
 import sys
 import textwrap
-import time
 
 import pytest
 
@@ -20,7 +19,7 @@ from bench.scenario import (
 from bench.wiring import parse_wiring
 from emulators.registry import KINDS
 from emulators.world import World
-from tests.conftest import ROOT
+from tests.conftest import ROOT, poll
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -118,16 +117,6 @@ def test_reroute_walks_from_where_the_person_is():
     assert world.person_positions()["v"] == pytest.approx((500.0, 1000.0))
     with pytest.raises(KeyError):
         reroute(world, "nobody", [(0, 0)])
-
-
-def poll(read, ok, timeout=5.0):
-    """``read()`` until ``ok(value)``; the last value on timeout (the assert then shows it)."""
-    deadline = time.monotonic() + timeout
-    while True:
-        value = read()
-        if ok(value) or time.monotonic() > deadline:
-            return value
-        time.sleep(0.01)
 
 
 BENCH = """

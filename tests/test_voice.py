@@ -10,7 +10,7 @@ from emulators.base import CollectingPort
 from emulators.registry import device_class
 from emulators.voice import VoiceConverter, VoicePc
 from emulators.world import World
-from tests.conftest import ROOT
+from tests.conftest import ROOT, poll
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -137,15 +137,6 @@ scenario:
   - {at: 0.2, say: STOP}
   - {at: 0.3, say: HELLO}
 """
-
-
-def poll(read, ok, timeout=5.0):
-    deadline = time.monotonic() + timeout
-    while True:
-        value = read()
-        if ok(value) or time.monotonic() > deadline:
-            return value
-        time.sleep(0.005)
 
 
 def test_say_on_the_bench_pulses_the_converter_input(bench_panel):
