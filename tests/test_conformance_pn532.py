@@ -34,8 +34,8 @@ PTY, INTERNAL = "{kind: pty}", "{kind: internal}"
 # readers on the suite's host end; ptys joined for the runner, the clients and the suite
 LINES = {"good": ("reader", INTERNAL, "host"), "faulty": ("reader", INTERNAL, "host"),
          "empty": ("reader", INTERNAL, "host"), "standalone": ("chip", PTY, "host"),
-         **{name: ("chip", PTY, "client") for name in ("nfcpy", "mcu", "bad_dcs", "no_sam",
-                                                      "no_wait", "silent")}}
+         **{name: ("chip", PTY, "client") for name in ("nfcpy", "adafruit", "mcu", "bad_dcs",
+                                                      "no_sam", "no_wait", "silent")}}
 WIRES = "\n".join(f"  {name}: {{baud: 115200, protocol: pn532, ends: {{{a}: {kind}, "
                   f"{b}: {PTY}}}}}" for name, (a, kind, b) in LINES.items())
 BENCH = f"""
@@ -191,6 +191,40 @@ def test_nfcpy_passes_the_device_suite(bench):
     assert verdicts(got, Verdict.PASS) == DEVICE_CASES, failures(got)
     assert got["wakes_the_chip"].notes[0].startswith("10 byte(s) before the first frame: 00")
     assert "pages read [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]" in got["reads_the_tag"].notes[0]
+
+
+def adafruit_client(path: str, stop: threading.Event, pages: list[bytes]) -> None:
+    """Adafruit CircuitPython PN532 over UART as its examples use it (the constructor
+    wakes the chip, configures the SAM and asks for the firmware), then poll for a tag and
+    read pages 4..11 of the first one found, until ``stop``."""
+    from adafruit_pn532.uart import PN532_UART
+
+    with serial.Serial(path, 115200, timeout=0.1) as port:
+        pn = PN532_UART(port, debug=False)
+        while not stop.is_set():
+            if pn.read_passive_target(timeout=0.2) is not None and not pages:
+                pages.extend(bytes(pn.ntag2xx_read_block(page)) for page in range(4, 12))
+
+
+def test_adafruit_passes_the_device_suite(bench):
+    stop = threading.Event()
+    pages: list[bytes] = []
+    client = threading.Thread(target=adafruit_client,
+                              args=(bench.port("adafruit.client"), stop, pages))
+    try:
+        got = run_on(suites.device_suite({}), bench.port("adafruit.chip"),  # 3 polls
+                     {**FAST_DEVICE, "empty": 0.6, "start_client": client.start})
+    finally:
+        stop.set()
+        client.join(5)
+    assert verdicts(got, Verdict.PASS) == DEVICE_CASES, failures(got)
+    # Adafruit's wake-up (adafruit_pn532/uart.py, _wakeup): 55 55 and fifteen zeros
+    assert got["wakes_the_chip"].notes[0] == \
+        "17 byte(s) before the first frame: 55 55" + " 00" * 15
+    # a READ returns four pages; Adafruit keeps the first, so pages 4..11 cover 4..14
+    assert got["reads_the_tag"].notes[0].startswith(
+        "pages read [4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14];")
+    assert b"pra.io:ft" in b"".join(pages)  # the suite's floor tag: its record type
 
 
 def test_kinematic_mcu_passes_the_device_suite(bench):

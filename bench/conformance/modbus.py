@@ -111,15 +111,19 @@ def _request(unit: int, pdu_hex: str) -> bytes:
 
 
 def split_request(ctx: Context, gap: float, answered: bool) -> None:
-    """A FC 03 request in two writes ``gap`` s apart: answered when the gap is below t1.5,
-    ignored when it exceeds t3.5 (SL §2.5.1.1: the two parts are two broken frames)."""
+    """A FC 03 request in two writes ``gap`` s apart, the CRC last: answered when the gap
+    is below t1.5, ignored when it exceeds t3.5 (SL §2.5.1.1: the two parts are two broken
+    frames). The first part is the body, six characters, so "at once" holds while the
+    second write comes within their line time plus t1.5 (8 ms at 9600 baud), however
+    busy the host."""
     unit, hr = _unit(ctx), ctx.option("hr")
     if hr is None:
         ctx.skip("option 'hr' is not set")
     frame = _request(unit, f"03 {hr:04X} 0001")
-    ctx.link.send(frame[:3])
-    ctx.clock.sleep(gap)
-    ctx.link.send(frame[3:])
+    ctx.link.send(frame[:-2])
+    if gap > 0:
+        ctx.clock.sleep(gap)
+    ctx.link.send(frame[-2:])
     if not answered:
         got = ctx.link.listen(ctx.option("silence_wait"))
         ctx.check(not got, f"a request split by {gap * 1e3:g} ms (t3.5 = "
