@@ -153,6 +153,7 @@ BAD_MASTER = """
 import sys, time, serial
 READ, BAD = bytes.fromhex("01 02 00 00 00 08 79 cc"), bytes.fromhex("01 02 00 00 00 08 00 00")
 BROADCAST = bytes.fromhex("00 05 00 07 ff 00 3c 2a")
+ILLEGAL = bytes.fromhex("01 03 00 00 00 7e c5 ea")  # FC 03 of 126 registers: AP §6.3 allows 125
 port = serial.Serial(sys.argv[1], 9600, timeout=0.2)
 n = 0
 while True:
@@ -166,6 +167,8 @@ while True:
         continue
     if sys.argv[2] == "bad_crc":
         port.write(BAD if n % 2 else READ)
+    elif sys.argv[2] == "illegal":
+        port.write(ILLEGAL if n % 2 else READ)
     else:
         port.write(BROADCAST + READ)
     port.read(6)            # the reply, or the 0.2 s time-out
@@ -217,7 +220,9 @@ def test_real_masters_pass_the_device_suite(bench, kind):
     ("bad_crc", "requests_crc", "not a frame (CRC or length): 01 02 00 00 00 08 00 00"),
     ("no_gap", "inter_frame_gap", "before 01 02 00 00 00 08 79 cc"),
     ("no_wait", "waits_for_reply", "a request while a reply was due"),
-], ids=["bad_crc", "no_gap", "no_wait"])
+    ("illegal", "requests_legal",
+     "illegal request: 01 03 00 00 00 7e c5 ea: FC03 count 126 outside 1..125"),
+], ids=["bad_crc", "no_gap", "no_wait", "illegal"])
 def test_a_bad_master_fails_the_right_case(bench, kind, fails, message):
     outcomes = run_master(bench, kind)
     assert failed(outcomes) == {fails}, {n: o.message for n, o in outcomes.items()}
