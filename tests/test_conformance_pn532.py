@@ -212,7 +212,8 @@ def test_adafruit_passes_the_device_suite(bench):
     client = threading.Thread(target=adafruit_client,
                               args=(bench.port("adafruit.client"), stop, pages))
     try:
-        got = run_on(suites.device_suite({}), bench.port("adafruit.chip"),  # 3 polls
+        # an empty field of 0.6 s holds three of its 0.2 s polls (min_polls is 2)
+        got = run_on(suites.device_suite({}), bench.port("adafruit.chip"),
                      {**FAST_DEVICE, "empty": 0.6, "start_client": client.start})
     finally:
         stop.set()

@@ -84,6 +84,7 @@ class Peers:
         self.bench = ThreadedPanel(wiring(), tmp / "run")
         (tmp / "map.txt").write_text(ONE_CELL_MAP)
         (tmp / "kin.yaml").write_text("sync_step: 0.2\nreport: 1.0\n")
+        # each program: its command line, and what it prints once it is ready
         self.commands: dict[str, tuple[tuple[str, ...], str]] = {
             name: (("ground.pheromone_server", "--port", self.peer(name), "--map",
                     str(tmp / "map.txt"), "--fit", "thesis", *extra), "serving")
@@ -92,6 +93,7 @@ class Peers:
             ("mcu.kinematic", "--pioneer", self.bench.port("base.mcu"), "--radio",
              self.peer("kin"), "--mode", "trail", "--config", str(tmp / "kin.yaml"),
              "--start=-4000,0,0"), "running:")
+        # (the bad client says nothing: the suite waits for its first frame, start_within)
         self.commands["bad"] = (("tests.programs.radio_client", "--port", self.peer("bad"),
                                  "--fault", "wrong-rid", "--fault", "flood"), "")
         self.programs: dict[str, ModuleProcess] = {}
