@@ -8,6 +8,8 @@ Three emulators over the shared world (``beacons:`` in the world, :mod:`emulator
     addressed to the robot ends, it fires every beacon in ``order``: the FIRE frame of beacon k is
     written so that its last byte ends ``guard + k·spacing`` s after the radio frame's end.
     A frame that ends while a cycle is still running starts none (counted in ``skipped``).
+    ``fault`` (testing only): ``any_frame`` starts a cycle on every radio frame, whoever
+    it is for; ``overlap`` starts one even while a cycle is running.
 ``dtmf_beacons`` — the beacon MCUs on the strobe bus (one device answers for every beacon
     of the world, by address). FIRE: the beacon emits its burst ``latency`` s after the
     frame's last byte; PING and SET are answered after ``reply_delay``. Malformed frames
@@ -60,24 +62,32 @@ class RadioListener:
     """The DLE decoder of a radio modem that only listens: calls ``on_frame(now)`` at the
     end of every frame addressed to robot ``rid``."""
 
-    def __init__(self, rid: int) -> None:
+    def __init__(self, rid: int, any_frame: bool = False) -> None:
         self.rid = rid
+        self.any_frame = any_frame   # the any_frame fault: every frame counts
         self.decoder = DleDecoder()
 
     def frames_for_robot(self, data: bytes) -> int:
         self.decoder.feed(data)
-        return sum(1 for f in self.decoder.frames() if _robot_bound(f.payload, self.rid))
+        return sum(1 for f in self.decoder.frames()
+                   if self.any_frame or _robot_bound(f.payload, self.rid))
 
 
 # --- the base station ---------------------------------------------------------------------
 
+#: The base station's fault switches (option ``fault``: a name or a list of names).
+BASE_FAULTS = ("any_frame", "overlap")
+
+
 class BaseStation(Device):
-    defaults = {"rid": 1, "guard": 0.005, "spacing": 0.150, "burst_ms": 100, "order": None}
+    defaults = {"rid": 1, "guard": 0.005, "spacing": 0.150, "burst_ms": 100, "order": None,
+                "fault": None}
     LINES = REQUIRED_LINES = ("strobe",)
 
     def __init__(self, options=None, world=None, seed: int = 0) -> None:
         super().__init__(options, world, seed)
         o = self.options
+        self.faults = fault_switches(o["fault"], BASE_FAULTS, "dtmf_base")
         if not 0 <= int(o["rid"]) <= 255:
             raise ValueError(f"dtmf_base: rid {o['rid']!r} outside 0..255")
         fire_time = dtmf.FIRE_FRAME_SECONDS
@@ -87,11 +97,11 @@ class BaseStation(Device):
         if not float(o["spacing"]) > 0 or not 1 <= int(o["burst_ms"]) <= 255:
             raise ValueError("dtmf_base: spacing must be > 0 and burst_ms 1..255")
         self.fire_time = fire_time
-        self.listener = RadioListener(int(o["rid"]))
+        self.listener = RadioListener(int(o["rid"]), "any_frame" in self.faults)
         self.strobe: Port | None = None
         self.stats = {"frames": 0, "cycles": 0, "skipped": 0, "fires": 0, "replies": 0}
         self._busy_until = -math.inf
-        self._timers: list[Timer] = []
+        self._timers: list[tuple[float, Timer]] = []   # (when, timer): FIREs to come
         self._seq = 0
         self._reply_decoder = dtmf.StrobeDecoder()
 
@@ -120,17 +130,18 @@ class BaseStation(Device):
         if self.clock is None:
             return
         now = self.clock.now()
-        if now < self._busy_until:
+        if now < self._busy_until and "overlap" not in self.faults:
             self.stats["skipped"] += 1
             return
         o = self.options
         order = self.order()
         self.stats["cycles"] += 1
         self._busy_until = now + float(o["guard"]) + len(order) * float(o["spacing"])
-        self._timers = [t for t in self._timers if not getattr(t, "cancelled", False)]
+        self._timers = [(at, t) for at, t in self._timers if at > now]  # the fired go
         for k, beacon in enumerate(order):
             ends = now + float(o["guard"]) + k * float(o["spacing"])
-            self._timers.append(self.clock.call_at(ends - self.fire_time, self._fire, beacon))
+            at = ends - self.fire_time
+            self._timers.append((at, self.clock.call_at(at, self._fire, beacon)))
 
     def _fire(self, beacon: Any) -> None:
         if self.strobe is None:
@@ -141,7 +152,7 @@ class BaseStation(Device):
         self.stats["fires"] += 1
 
     def detach(self) -> None:
-        for t in self._timers:
+        for _, t in self._timers:
             t.cancel()
         self._timers = []
         super().detach()

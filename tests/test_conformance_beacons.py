@@ -141,3 +141,4 @@ def test_an_unknown_fault_is_refused():
     from emulators.dtmf_beacons import BeaconBus
     with pytest.raises(ValueError, match="unknown fault.*known: no_crc_check, fire_ack"):
         BeaconBus({"fault": ["fire_ack", "deaf"]})
+

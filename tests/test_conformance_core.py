@@ -320,8 +320,6 @@ def test_a_seconds_option_is_read_when_the_case_runs(pair) -> None:
 # --- the command line's usage errors (exit 2) and --list -------------------------------------
 
 @pytest.mark.parametrize("argv, message", [
-    (["beacons", "--role", "device", "--port", "loop://"],
-     "no device-role suite for beacons (roles: host)"),
     (["radio"], "--port is required (a path or a pyserial URL)"),
     (["radio", "--port", "loop://", "--case", "nope"], "no case 'nope' in the radio host suite"),
     (["radio", "--port", "/nonexistent/tty"], "/nonexistent/tty: "),
@@ -330,6 +328,15 @@ def test_usage_errors_exit_2(argv, message, capsys) -> None:
     from bench.cli import main
     assert main(["conformance", *argv]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_a_role_without_a_suite_is_a_usage_error(monkeypatch, capsys) -> None:
+    from bench.cli import main
+    from bench.conformance import runner
+    suites = {k: v for k, v in runner.SUITES.items() if k != ("beacons", "device")}
+    monkeypatch.setattr(runner, "SUITES", suites)
+    assert main(["conformance", "beacons", "--role", "device", "--port", "loop://"]) == 2
+    assert "no device-role suite for beacons (roles: host)" in capsys.readouterr().err
 
 
 def test_list_shows_cases_and_options(capsys) -> None:
@@ -356,6 +363,7 @@ def test_every_registered_suite_builds_with_its_defaults() -> None:
     ("modbus_io", "answer_foreign_ids, bad_crc"),
     ("rfid_reader", "no_abort, keep_crc"),
     ("dtmf_beacons", "no_crc_check, fire_ack"),
+    ("dtmf_base", "any_frame, overlap"),
 ])
 def test_every_emulator_names_its_fault_switches(kind, known) -> None:
     from emulators.registry import device_class

@@ -46,6 +46,8 @@ from wires import dle
 from wires.base import EncodeError, FrameError
 from wires.dle import DleFrame
 
+BAUD = 9600                   # the radio modems' line rate (docs/radio.md, thesis 7.4 L5219)
+
 RESTART, REPORT_SONAR, STOP = 0x00, 0x01, 0x02
 QUERY = 0x03                  # not printed in the thesis: the project's choice
 DEFINE_TARGET, ECHO = 0xFE, 0xFF

@@ -33,7 +33,7 @@ from wires.dle import DleDecoder, DleFrame
 
 CASES_DIR = os.path.join(os.path.dirname(__file__), "cases")
 HOST_TABLE = os.path.join(CASES_DIR, "radio_host.yaml")
-BAUD = 9600                 # the radio modems (docs/radio.md, thesis 7.4 L5219)
+BAUD = radio.BAUD
 STUFFED_RID = dle.DLE       # RID 16: its byte must go on the wire as 10 10
 #: A query whose fields all hold 0x10: x = 0x1010, y = 0x0010, phi = 0x0110 = 272°
 STUFFED_POSE = (0x1010, 0x0010, 0x0110)

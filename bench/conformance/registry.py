@@ -51,6 +51,8 @@ _ROWS = [
     SuiteInfo("beacons", HOST, "the ultrasonic beacon bus (strobe wire); the receiver "
               "board's line too with --set receiver=PORT",
               "bench.conformance.beacons:host_suite"),
+    SuiteInfo("beacons", DEVICE, "a beacon base station on the strobe bus; its radio line "
+              "too with --set radio=PORT", "bench.conformance.beacons:device_suite"),
 ]
 
 SUITES: dict[tuple[str, str], SuiteInfo] = {(r.wire, r.role): r for r in _ROWS}
