@@ -3,10 +3,9 @@ emulator on a bench (real ptys, a paced 9600-baud radio and 19200-baud strobe bu
 and with each fault switch. In a module of its own: the FIREs are timed to the
 millisecond, with no other bench running in the process.
 
-Literal bytes are docs/dtmf.md's examples (Strobe wire): ping beacon 3 ``A5 03 02 00 75``,
-its pong for key 5, level 20 dB, firmware 2 ``5A 03 82 03 35 14 02 19``, the SET ack
-``5A 03 83 00 9E``; other CRC-8/MAXIM bytes are from crcmod's ``crc-8-maxim``, which gives
-docs/dtmf.md's ``6C`` for its fire-beacon-3 example.
+Literal bytes: docs/dtmf.md's examples (the host-role test's PING, pong and ack of beacon
+3); other CRC-8/MAXIM bytes are from crcmod's ``crc-8-maxim``, which gives docs/dtmf.md's
+``6C`` for its fire-beacon-3 example.
 """
 
 from __future__ import annotations
@@ -19,15 +18,12 @@ from bench.conformance import beacons as suite_beacons
 from bench.conformance.core import Context, Outcome, Verdict
 from tests.conftest import ThreadedPanel
 from tests.conformance_helpers import failed, received, run_on
+from tests.test_conformance_beacons import ACK_3, PING_3, PONG_3
 from wires import dtmf
 
 pytestmark = pytest.mark.timeout(60)
 
 h = bytes.fromhex
-
-PING_3 = h("A5 03 02 00 75")
-PONG_3 = h("5A 03 82 03 35 14 02 19")
-ACK_3 = h("5A 03 83 00 9E")
 
 # the first cycle's FIREs (burst 100 ms, seq 1, 2, 3): docs/dtmf.md's layout
 FIRST_CYCLE = h("A5 01 01 02 64 01 32  A5 02 01 02 64 02 9E  A5 03 01 02 64 03 0D")
