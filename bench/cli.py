@@ -150,10 +150,11 @@ def radio_port(args: argparse.Namespace) -> str:
 def send_radio(args: argparse.Namespace, message: object) -> int:
     import serial
 
+    from bench.ports import open_port
     from wires import radio
     where = radio_port(args)
     try:
-        with serial.serial_for_url(where, args.baud, timeout=0) as port:
+        with open_port(where, args.baud, timeout=0) as port:
             port.write(radio.frame(message))  # type: ignore[arg-type]
             port.flush()
     except (OSError, serial.SerialException) as e:

@@ -35,6 +35,7 @@ import serial
 
 from bench.clock import Clock, MonotonicClock
 from bench.errors import BenchError
+from bench.ports import open_port
 from bench.stop import StopFlag
 from ground.pheromap import CELL_MM, PheroMap, load_map
 from ground.pheromone import (
@@ -265,7 +266,7 @@ def main(argv: list[str] | None = None) -> int:
     clock = MonotonicClock()
     try:
         service = build(args, clock)
-        port = serial.serial_for_url(args.port, args.baud, timeout=READ_TIMEOUT)
+        port = open_port(args.port, args.baud, timeout=READ_TIMEOUT)
     except (BenchError, ValueError, serial.SerialException) as e:
         log.error("%s", e)
         return 1

@@ -29,6 +29,7 @@ from typing import Any, Protocol
 from pymodbus.exceptions import ModbusException
 
 from bench.clock import MonotonicClock
+from bench.ports import open_port
 from bench.stop import StopFlag
 from mcu.io_map import IoMap, MapError, Point, load_map
 from mcu.rdpl.compiler import CompileError, compile_program
@@ -343,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
         program = load_program(args.program)
         io_map = load_map(args.map)
         core = DecisionCore(program, io_map, clock)
-        radio_port = serial.serial_for_url(args.radio, args.radio_baud, timeout=0)
+        radio_port = open_port(args.radio, args.radio_baud, timeout=0)
     except MapError as e:
         for line in e.messages:
             log.error("%s", line)

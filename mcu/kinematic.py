@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 import serial
 
 from bench.clock import MonotonicClock
+from bench.ports import open_port
 from bench.stop import StopFlag
 from mcu.kin.config import MODES, ConfigError, KinConfig, load_config
 from mcu.kin.core import KinematicCore
@@ -55,7 +56,7 @@ class Line:
         self.open()
 
     def open(self) -> None:
-        self.port = serial.serial_for_url(self.url, self.baud, timeout=0, write_timeout=1.0)
+        self.port = open_port(self.url, self.baud, timeout=0, write_timeout=1.0)
 
     def _failed(self, e: Exception) -> None:
         log.warning("%s: %s; reopening every %g s", self.url, e, REOPEN_EVERY)

@@ -36,6 +36,18 @@ def poll(read, ok, timeout: float = 5.0, every: float = 0.005):
         time.sleep(every)
 
 
+def read_exactly(port, n: int, timeout: float = 10.0) -> bytes:
+    """``n`` bytes from ``port``, or what came within ``timeout`` s in all (a port without
+    a read timeout gets one of 0.2 s, so that the deadline holds)."""
+    if port.timeout is None:
+        port.timeout = 0.2
+    got = bytearray()
+    deadline = time.monotonic() + timeout
+    while len(got) < n and time.monotonic() < deadline:
+        got += port.read(n - len(got))
+    return bytes(got)
+
+
 class ThreadedPanel:
     """A Panel on its own event loop thread, so tests can do blocking port I/O."""
 

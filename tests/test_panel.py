@@ -10,6 +10,7 @@ import pytest
 import serial
 
 from bench.control import handle
+from tests.conftest import read_exactly
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -22,16 +23,6 @@ wires:
       a: {{kind: pty}}
       b: {{kind: pty}}
 """
-
-
-def read_exactly(port: serial.Serial, n: int, timeout: float = 10.0) -> bytes:
-    """Read ``n`` bytes, waiting at most ``timeout`` seconds in all."""
-    got = bytearray()
-    port.timeout = 0.2
-    deadline = time.monotonic() + timeout
-    while len(got) < n and time.monotonic() < deadline:
-        got += port.read(n - len(got))
-    return bytes(got)
 
 
 def test_published_pty_is_a_0600_link_to_a_pts(bench_panel):

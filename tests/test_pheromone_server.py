@@ -15,6 +15,7 @@ from ground.pheromap import PheroMap, save_map
 from ground.pheromone.field import PheromoneField, auto_scale
 from ground.pheromone_server import (PheromoneService, Settings, StopFlag, build, describe,
                                      parse_args, scale_arg, serve, summary)
+from tests.conftest import read_exactly
 from tests.processes import ModuleProcess
 from wires import dle, radio
 
@@ -215,14 +216,6 @@ wires:
 def Program(*args: str) -> ModuleProcess:
     """The server as a subprocess."""
     return ModuleProcess("ground.pheromone_server", *args)
-
-
-def read_exactly(port: serial.Serial, n: int, timeout: float = 5.0) -> bytes:
-    got = bytearray()
-    deadline = time.monotonic() + timeout
-    while len(got) < n and time.monotonic() < deadline:
-        got += port.read(n - len(got))
-    return bytes(got)
 
 
 def test_program_answers_within_the_wire_time(bench_panel, tmp_path):

@@ -27,10 +27,9 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import serial
-
 from bench.conformance.core import READ_TICK, RX, Case, Context, Link, Suite, describe
 from bench.conformance.table import load_table
+from bench.ports import open_port
 from wires import dtmf, radio
 from wires.base import BITS_PER_BYTE, NEED_DATA, Decoder, FrameError, NeedData
 
@@ -119,7 +118,7 @@ def _second_link(ctx: Context, option: str, baud: int,
     where = ctx.option(option)
     if not where:
         ctx.skip(f"no {option} line (--set {option}=PORT)")
-    port = serial.serial_for_url(str(where), baudrate=baud, timeout=READ_TICK)
+    port = open_port(str(where), baud, timeout=READ_TICK)
     link = Link(port, ctx.clock, decoder, protocol, protocol)
     link.quiet(0.2)
     return link

@@ -14,6 +14,7 @@ from bench.clock import MonotonicClock
 from bench.conformance.core import Link, Suite, passed, run_suite
 from bench.conformance.registry import DEVICE, HOST, ROLES, SUITES, WIRES
 from bench.conformance.report import junit_xml, text_report
+from bench.ports import open_port
 
 
 def parse_set(items: list[str]) -> dict[str, Any]:
@@ -42,8 +43,7 @@ def asker(yes: bool) -> Callable[[str], bool]:
 
 
 def open_link(suite: Suite, url: str, baud: int | None, clock: MonotonicClock) -> Link:
-    port = serial.serial_for_url(url, baudrate=baud or suite.baud, timeout=suite.read_tick,
-                                 write_timeout=2.0)
+    port = open_port(url, baud or suite.baud, timeout=suite.read_tick, write_timeout=2.0)
     return Link(port, clock, suite.decoder, suite.tx_protocol, suite.rx_protocol,
                 suite.read_tick)
 

@@ -15,6 +15,7 @@ import serial
 
 from bench.endpoints.base import Endpoint
 from bench.errors import EndpointError
+from bench.ports import open_port
 
 _READ_TIMEOUT = 0.05  # s: how quickly the reader thread notices pause/close
 _REOPEN_EVERY = 1.0  # s between reopen attempts after a failure
@@ -46,10 +47,9 @@ class SerialEndpoint(Endpoint):
     def _open_port(self) -> serial.SerialBase:
         line = self.wire.line_settings
         try:
-            return serial.serial_for_url(
-                self.target, baudrate=line.baud, bytesize=line.bytesize,
-                parity=_PARITY[line.parity], stopbits=line.stopbits,
-                timeout=_READ_TIMEOUT, write_timeout=1.0)
+            return open_port(self.target, line.baud, bytesize=line.bytesize,
+                             parity=_PARITY[line.parity], stopbits=line.stopbits,
+                             timeout=_READ_TIMEOUT, write_timeout=1.0)
         except (serial.SerialException, ValueError, OSError) as e:
             raise EndpointError(f"{self.ref}: cannot open {self.target}: {e}") from e
 
