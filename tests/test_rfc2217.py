@@ -2,7 +2,7 @@
 sharing a pty, reached as ``rfc2217://127.0.0.1:PORT``.
 
 A pty has no modem lines, so ser2net leaves pyserial's SET_CONTROL (DTR, RTS) unanswered;
-the URLs carry pyserial's ``?ign_set_control`` for that (docs/bench.md, RFC 2217).
+the URLs carry pyserial's ``?ign_set_control`` for that (docs/bench.md, Opening ports).
 Checked: a port opens with a write timeout asked for (pyserial's RFC 2217 client has none),
 the bench's ``url`` endpoint carries bytes both ways, and the conformance command runs the
 Pioneer suite through it.
