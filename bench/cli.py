@@ -27,6 +27,7 @@ from emulators.registry import KINDS as EMULATOR_KINDS
 from emulators.world import WorldError
 from ground.map_editor import ranged_int
 from mcu.kin.config import ConfigError
+from wires.radio import BAUD as RADIO_BAUD
 from wires.registry import PROTOCOLS
 
 DEFAULT_WIRING = "wiring.yaml"
@@ -180,7 +181,7 @@ def _radio_options(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--rid", type=ranged_int(0, 255), default=1, help="robot id (default 1)")
     sp.add_argument("--port", help="radio port or URL (default: the running bench's --end)")
     sp.add_argument("--end", default="radio.ground", help="published end (default %(default)s)")
-    sp.add_argument("--baud", type=int, default=9600)
+    sp.add_argument("--baud", type=int, default=RADIO_BAUD)
     sp.add_argument("--run-dir", default=DEFAULT_RUN_DIR)
 
 

@@ -82,7 +82,7 @@ class Rig:
     service: PheromoneService | None = None
     robot: str = "robot"
     baud: int = 9600
-    radio_baud: int = 9600
+    radio_baud: int = radio.BAUD
     server_delay: float = 0.005   # s the server takes per query (measured: ~1-5 ms)
     sample_every: float = 0.1
     pioneer_options: dict = field(default_factory=dict)

@@ -207,7 +207,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--scale", default="auto",
                    help="with --fit scale: intensity per byte unit, or auto (default): a "
                         "trail's centre reads 200")
-    p.add_argument("--baud", type=int, default=9600)
+    p.add_argument("--baud", type=int, default=radio.BAUD)
     p.add_argument("--evaporation", type=float, metavar="TAU",
                    help="evaporation time constant τ, s (eq. 5.34; default: none)")
     p.add_argument("--deposit", type=float, default=0.0, metavar="D",

@@ -315,7 +315,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--rid", type=int, default=1, help="robot id of the targets (default 1)")
     p.add_argument("--map", help="I/O map file (default: docs/decision.md, Mapping)")
     p.add_argument("--baud", type=int, default=9600, help="MODBUS line baud (default 9600)")
-    p.add_argument("--radio-baud", type=int, default=9600)
+    p.add_argument("--radio-baud", type=int, default=radio.BAUD)
     p.add_argument("--cycle", type=float, default=0.05,
                    help="target cycle time, s (default %(default)g)")
     p.add_argument("--timeout", type=float, default=0.2,

@@ -37,6 +37,7 @@ from mcu.kin.core import KinematicCore
 from mcu.localization import BeaconMapError, load_beacon_map
 from wires.dtmf import RX_BAUD
 from wires.pn532 import HSU_BAUD
+from wires.radio import BAUD as RADIO_BAUD
 
 log = logging.getLogger("kinematic")
 
@@ -172,7 +173,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--mode", choices=MODES, help="trail (default) or goal")
     p.add_argument("--start", help="map pose of the odometry origin: X,Y,TH (mm, mm, deg)")
     p.add_argument("--baud", type=int, default=9600, help="Pioneer line baud (default 9600)")
-    p.add_argument("--radio-baud", type=int, default=9600)
+    p.add_argument("--radio-baud", type=int, default=RADIO_BAUD)
     p.add_argument("--beacons", help="ultrasonic receiver board: path or URL (9600 baud)")
     p.add_argument("--beacon-map", help="beacon map file (docs/localization.md)")
     p.add_argument("--rfid-left", help="left floor-tag reader (PN532 HSU): path or URL")
