@@ -1,10 +1,11 @@
 """``device`` and ``url`` endpoints: a real serial port, or any pyserial URL.
 
-Both go through ``serial.serial_for_url`` (a plain path is a valid "URL" there), so a wire
-can end at ``/dev/ttyUSB0``, ``rfc2217://host:4000`` or ``socket://host:port`` alike. A
-reader thread does the blocking reads (rfc2217 has no pollable descriptor) and hands the
-bytes to the loop. When the port fails (a USB adapter pulled out, a server gone) the
-endpoint reports it, counts what it could not send, and reopens once a second.
+Both go through :func:`bench.ports.open_port` (``serial.serial_for_url``, where a plain
+path is a valid "URL"), so a wire can end at ``/dev/ttyUSB0``, ``rfc2217://host:4000`` or
+``socket://host:port`` alike. A reader thread does the blocking reads (rfc2217 has no
+pollable descriptor) and hands the bytes to the loop. When the port fails (a USB adapter
+pulled out, a server gone) the endpoint reports it, counts what it could not send, and
+reopens once a second.
 """
 
 from __future__ import annotations
