@@ -112,7 +112,7 @@ def test_the_suite_answers_as_beacons_with_the_documented_bytes():
     # key 9 since the broadcast SET (CRC-8/MAXIM A2 from crcmod)
     assert beacons.answer(dtmf.ping(3), 0.0) == h("5A 03 82 03 39 14 02 A2")
     assert beacons.answer(dtmf.fire(1), 0.0) is None
-    assert [h.request.cmd for h in beacons.heard] == [2, 3, 2, 3, 2, 1]
+    assert [heard.request.cmd for heard in beacons.heard] == [2, 3, 2, 3, 2, 1]
 
 
 def test_without_a_radio_the_timing_cases_skip(bases):
