@@ -147,7 +147,7 @@ def corridor_run(bench_process, tmp_path, start_x: int, goal_x: int, mode: str,
 
 
 def test_server_down_is_a_safe_stop_and_replies_resume(bench_process, tmp_path):
-    bp = corridor_run(bench_process, tmp_path, -4500, 4300, "trail", server=True)
+    bp = corridor_run(bench_process, tmp_path, -4500, 0, "trail", server=True)
     bp.wait_for("drive (3)", timeout=20)
     bp.wait_for("300 mm/s", timeout=20)
     pid = request(str(bp.run_dir), {"op": "status"})["programs"]["pheromone-server"]["pid"]
@@ -170,7 +170,7 @@ def test_server_down_is_a_safe_stop_and_replies_resume(bench_process, tmp_path):
 
 
 def test_unplugged_base_stops_by_watchdog_and_the_mcu_resyncs(bench_process, tmp_path):
-    bp = corridor_run(bench_process, tmp_path, -4000, 3000, "goal")
+    bp = corridor_run(bench_process, tmp_path, -4000, 0, "goal")
     bp.wait_for("300 mm/s", timeout=20)
     cut = time.monotonic()
     request(str(bp.run_dir), {"op": "unplug", "wire": "base", "seconds": 3.0})
