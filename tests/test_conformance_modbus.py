@@ -61,6 +61,9 @@ NOT_SERVED = {  # the emulator's models serve neither FC 04 on dio16 nor FC 06/1
 # short cases; the master's line is unpaced (a frame arrives whole, however loaded the
 # machine), so the suite's replies take no line time (char_bits 0)
 QUICK_DEVICE = {"observe": 0.4, "silence": 0.02, "char_bits": 0}
+# a bad master that breaks every other request waits out its 0.2 s time-out after each bad
+# one: a window of 1 s holds three of them, whatever a stall of this host costs
+ALTERNATING = {"bad_crc", "illegal"}
 
 
 @pytest.fixture(scope="module")
@@ -193,7 +196,8 @@ def master_command(kind: str, port: str) -> list[str]:
 
 def run_master(bench, kind: str) -> dict[str, Outcome]:
     """The device suite against one master on the line (started here, stopped after)."""
-    suite = device_suite(QUICK_DEVICE)
+    options = {**QUICK_DEVICE, "observe": 1.0} if kind in ALTERNATING else QUICK_DEVICE
+    suite = device_suite(options)
     clock = MonotonicClock()
     with serial.Serial(bench.port("line.suite"), 9600) as port:
         link = Link(port, clock, suite.decoder, suite.tx_protocol, suite.rx_protocol,
@@ -202,7 +206,7 @@ def run_master(bench, kind: str) -> dict[str, Outcome]:
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
             assert link.receive(1, 15.0), f"{kind} sent nothing"  # it has started
-            return {o.case: o for o in run_suite(suite, link, clock, QUICK_DEVICE)}
+            return {o.case: o for o in run_suite(suite, link, clock, options)}
         finally:
             proc.terminate()
             proc.wait(10)
