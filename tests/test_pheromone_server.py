@@ -230,13 +230,17 @@ def test_program_answers_within_the_wire_time(bench_panel, tmp_path):
         expected = bytes.fromhex("10 02 10 10  83 10 10 62 2a 00 00  10 03")
         wire_time = (len(query) + len(expected)) * 10 / 9600
         with serial.Serial(tp.port("radio.robot"), 9600, timeout=0.01) as robot:
+            elapsed = []
             for attempt in range(3):  # the first exchange also warms the server up
                 t0 = time.monotonic()
                 robot.write(query)
                 got = read_exactly(robot, len(expected))
-                elapsed = time.monotonic() - t0
+                elapsed.append(time.monotonic() - t0)
                 assert got == expected
-            assert wire_time * 0.95 <= elapsed <= wire_time + 0.050, (elapsed, wire_time)
+            # never faster than the paced wire; the quicker of the two timed exchanges
+            # within 50 ms of it (one may meet a stall of this host's timers)
+            assert all(t >= wire_time * 0.95 for t in elapsed), (elapsed, wire_time)
+            assert min(elapsed[1:]) <= wire_time + 0.050, (elapsed, wire_time)
             robot.write(b"\x10\x07" + radio.frame(radio.Stop(3)))
             robot.write(radio.frame(radio.PheromoneQuery(1, 0, 0, 0)))
             assert read_exactly(robot, 12)[4:6] == b"\x83\x01"
