@@ -86,10 +86,14 @@ def _reply(ctx: Context, request: dtmf.StrobeRequest) -> dtmf.StrobeReply:
     return frame
 
 
-def _addresses(ctx: Context) -> list[int]:
-    """The option ``beacon`` as a list (``--set beacon=3`` gives one address)."""
-    value = ctx.option("beacon")
+def _as_list(value: Any) -> list[int]:
+    """An address option as a list (``--set beacon=3`` gives one address)."""
     return [int(a) for a in (value if isinstance(value, list) else [value])]
+
+
+def _addresses(ctx: Context) -> list[int]:
+    """The option ``beacon`` as a list."""
+    return _as_list(ctx.option("beacon"))
 
 
 def _pong(ctx: Context, addr: int) -> tuple[str, int]:
@@ -283,10 +287,6 @@ class Beacons:
         start = len(self.heard)
         self.ctx.link.serve(seconds, self.answer)
         return self.heard[start:]
-
-
-def _as_list(value: Any) -> list[int]:
-    return [int(a) for a in (value if isinstance(value, list) else [value])]
 
 
 def _fires(heard: list[Heard]) -> list[Heard]:
