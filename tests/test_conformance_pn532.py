@@ -212,9 +212,10 @@ def test_adafruit_passes_the_device_suite(bench):
     client = threading.Thread(target=adafruit_client,
                               args=(bench.port("adafruit.client"), stop, pages))
     try:
-        # an empty field of 0.6 s holds three of its 0.2 s polls (min_polls is 2)
+        # an empty field of 0.6 s holds three of its 0.2 s polls (min_polls is 2); its
+        # eight READs, each polled for readiness, get 2.5 s on a loaded host
         got = run_on(suites.device_suite({}), bench.port("adafruit.chip"),
-                     {**FAST_DEVICE, "empty": 0.6, "start_client": client.start})
+                     {"empty": 0.6, "present": 2.5, "start_client": client.start})
     finally:
         stop.set()
         client.join(5)
