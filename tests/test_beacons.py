@@ -67,6 +67,9 @@ emulators:
 """ + WORLD
 
 
+LATE_US = 150_000  # how late a real-time detection may come: one stall of the host
+
+
 def read_frames(port: serial.Serial, decoder, count: int, timeout: float) -> list:
     got: list = []
     deadline = time.monotonic() + timeout
@@ -94,14 +97,15 @@ def test_a_frame_for_the_robot_strobes_each_beacon_and_the_board_reports(bench_p
     # 343.42 m/s = 9.992 ms; tREC = tDP 11 ms + tGTP 19.046 ms = 30.046 ms -> 45.09 ms
     # On the real-time bench the host's timers fire late, never early, and the base
     # station and the board hear the radio on two lanes the host schedules apart: a few
-    # ms either way, tens of ms late on a loaded machine. The exact figures are checked on
-    # the virtual rig (test_detection_times_are_exact_on_the_virtual_rig).
+    # ms either way, and one stall of the host's timers (seen up to 125 ms) makes a detection
+    # late by as much. So the bound here is wide; the exact figures are checked on the
+    # virtual rig (test_detection_times_are_exact_on_the_virtual_rig).
     assert ahead.dt_valid and ahead.itd_valid
-    assert 45088 - 5000 <= ahead.dt_us <= 45088 + 30000
+    assert 45088 - 5000 <= ahead.dt_us <= 45088 + LATE_US
     assert abs(ahead.itd_us) <= 10  # straight ahead: both microphones together
     # beacon 2 at (0, 2500), 90° to the left: beyond the microphones' ±90°? exactly at 90°
     # it is still heard; its FIRE ends 150 ms later; A is 2400 mm away: 6.989 ms
-    assert 192085 - 5000 <= left.dt_us <= 192085 + 30000  # 5 + 150 + 0.05 + 6.99 + 30.05 ms
+    assert 192085 - 5000 <= left.dt_us <= 192085 + LATE_US  # 5 + 150 + 0.05 + 6.99 + 30.05 ms
     assert left.itd_us == pytest.approx(582, abs=15)  # a / c = 200 / 343.42 mm/ms
     status = tp.panel.device_status()
     assert status["radio.base"]["cycles"] == 1 and status["radio.base"]["fires"] == 2
