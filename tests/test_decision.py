@@ -30,7 +30,12 @@ from wires import dle, radio
 
 pytestmark = pytest.mark.timeout(90)
 
-DOORBELL = compile_program((ROOT / "mcu/rdpl/examples/doorbell.src").read_text())
+DOORBELL_SRC = (ROOT / "mcu/rdpl/examples/doorbell.src").read_text()
+DOORBELL = compile_program(DOORBELL_SRC)
+# The bench runs in real time: the bench tests watch for 5 s instead of the example's 15 s.
+WATCH = "TIMER   16,MONO,I0,RISE,"
+assert DOORBELL_SRC.count(WATCH + "15") == 1
+QUICK_DOORBELL = compile_program(DOORBELL_SRC.replace(WATCH + "15", WATCH + "5"))
 RING, MOTION = Point(1, "di", 0), Point(1, "di", 1)
 
 
@@ -312,11 +317,11 @@ def capture(run_dir: Path, wire: str) -> list[dict]:
 
 def test_doorbell_on_a_bench_sends_one_target(bench_process, tmp_path):
     program = tmp_path / "doorbell.bin"
-    program.write_bytes(DOORBELL)
+    program.write_bytes(QUICK_DOORBELL)
     bp = bench_process(bench_wiring(program, modules=True, timeout=0.5))  # a loaded host
     bp.wait_for("bench up")
     log = bp.run_dir / "logs" / "decision.log"
-    bp.wait_for_log("decision", "move: target x=5000 y=3500 heading=45", timeout=30)
+    bp.wait_for_log("decision", "move: target x=5000 y=3500 heading=45", timeout=20)
     time.sleep(1.0)  # nothing more may follow
     bp.proc.terminate()
     assert bp.finish() == 0
@@ -329,7 +334,7 @@ def test_doorbell_on_a_bench_sends_one_target(bench_process, tmp_path):
         decoder.feed(bytes.fromhex(c["hex"]))
     frames = [radio.decode_message(f.payload) for f in decoder.frames()]
     assert frames == [radio.DefineTarget(1, 5000, 3500, 45)]
-    assert 14.0 <= sent[0]["t"] - ring <= 16.0
+    assert 4.0 <= sent[0]["t"] - ring <= 6.0  # the 5 s watch
     text = log.read_text()
     assert "total: " in text and "1 moves sent" in text.splitlines()[-1]
 
@@ -401,13 +406,13 @@ world:
 
 def test_with_a_person_moving_in_the_watched_room_no_target_is_sent(bench_process, tmp_path):
     program = tmp_path / "doorbell.bin"
-    program.write_bytes(DOORBELL)
+    program.write_bytes(QUICK_DOORBELL)
     bp = bench_process(bench_wiring(program, modules=True, timeout=0.5) + WATCHED_ROOM)
     bp.wait_for("bench up")
     log = bp.run_dir / "logs" / "decision.log"
     bp.wait_for_log("decision", "cycles", timeout=10)
-    # the ring is at 2 s; its 15 s watch ends at 17 s: wait past it
-    deadline = time.monotonic() + 19.0
+    # the ring is at 2 s; its 5 s watch ends at 7 s: wait past it
+    deadline = time.monotonic() + 9.0
     while time.monotonic() < deadline:
         assert "move: target" not in log.read_text()
         time.sleep(0.5)  # watching the log for a move that must not come

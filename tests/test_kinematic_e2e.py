@@ -109,17 +109,17 @@ ONE_OBSTACLE = """  room: {width: 8000, height: 6000}
   obstacles:
     - [[-300, -400], [500, -400], [500, 400], [-300, 400]]
   robots:
-    robot: {body: p3dx, pose: [-2000, 0, 0]}"""
+    robot: {body: p3dx, pose: [-1500, 0, 0]}"""
 
 
 def test_go_to_goal_around_one_obstacle(bench_process, tmp_path):
-    bp = bench_process(wiring(tmp_path, ONE_OBSTACLE, """  at: [2500, 0]
+    bp = bench_process(wiring(tmp_path, ONE_OBSTACLE, """  at: [2000, 0]
   within: 300
   timeout: 80
-  radio: radio""", "goal", start="-2000,0,0"))
+  radio: radio""", "goal", start="-1500,0,0"))
     bp.wait_for("bench up")
     bp.wait_for_log("kinematic", "running:")  # its ports are open: a goal is not lost
-    send_target(bp.run_dir, 2500, 0)
+    send_target(bp.run_dir, 2000, 0)
     assert bp.finish(timeout=90) == 0, "".join(bp.output)
     s = summary(bp.run_dir)
     assert s["reached"] and s["contacts"] == 0
@@ -147,7 +147,7 @@ def corridor_run(bench_process, tmp_path, start_x: int, goal_x: int, mode: str,
 
 
 def test_server_down_is_a_safe_stop_and_replies_resume(bench_process, tmp_path):
-    bp = corridor_run(bench_process, tmp_path, -4500, 0, "trail", server=True)
+    bp = corridor_run(bench_process, tmp_path, -3000, 0, "trail", server=True)
     bp.wait_for("drive (3)", timeout=20)
     bp.wait_for("300 mm/s", timeout=20)
     pid = request(str(bp.run_dir), {"op": "status"})["programs"]["pheromone-server"]["pid"]
@@ -170,7 +170,7 @@ def test_server_down_is_a_safe_stop_and_replies_resume(bench_process, tmp_path):
 
 
 def test_unplugged_base_stops_by_watchdog_and_the_mcu_resyncs(bench_process, tmp_path):
-    bp = corridor_run(bench_process, tmp_path, -4000, 0, "goal")
+    bp = corridor_run(bench_process, tmp_path, -2500, 0, "goal")
     bp.wait_for("300 mm/s", timeout=20)
     cut = time.monotonic()
     request(str(bp.run_dir), {"op": "unplug", "wire": "base", "seconds": 3.0})
