@@ -6,6 +6,7 @@ import asyncio
 import os
 import selectors
 import shutil
+import socket
 import subprocess
 import sys
 import threading
@@ -34,6 +35,13 @@ def poll(read, ok, timeout: float = 5.0, every: float = 0.005):
         if ok(value) or time.monotonic() > deadline:
             return value
         time.sleep(every)
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on (for a server a test starts)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 def read_exactly(port, n: int, timeout: float = 10.0) -> bytes:

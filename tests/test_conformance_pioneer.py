@@ -13,7 +13,6 @@ on its own line.
 from __future__ import annotations
 
 import json
-import socket
 import subprocess
 import sys
 import textwrap
@@ -27,7 +26,7 @@ from bench.conformance.core import Outcome, Verdict
 from bench.conformance.pioneer import device_suite, host_suite
 from bench.conformance.registry import SUITES
 from emulators.pioneer_sip import PioneerDevice
-from tests.conftest import ROOT, BenchProcess
+from tests.conftest import ROOT, BenchProcess, free_port
 from tests.conformance_helpers import failed, passed_all, run_on
 
 pytestmark = pytest.mark.timeout(90)
@@ -65,12 +64,6 @@ BAD_PROGRAM = textwrap.dedent('''
 ''')
 
 KIN_CONFIG = "sync_step: 0.4\nreport: 5.0\n"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wiring(tcp_port: int) -> str:

@@ -10,7 +10,7 @@ import pytest
 import serial
 
 from bench.control import handle
-from tests.conftest import read_exactly
+from tests.conftest import free_port, read_exactly
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -125,9 +125,7 @@ wires:
 
 
 def test_tcp_listen_one_client_at_a_time(bench_panel):
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        free = probe.getsockname()[1]
+    free = free_port()
     tp = bench_panel(f"""
 wires:
   sim:

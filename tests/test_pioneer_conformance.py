@@ -5,13 +5,13 @@ literal command bytes; the expected replies below are literal bytes from the ARC
 Pioneer manuals and MobileSim traffic, not computed by the emulator's codec.
 """
 
-import socket
 import time
 
 import pytest
 import serial
 
 from tests import aria_client as aria
+from tests.conftest import free_port
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -35,12 +35,6 @@ emulators:
     port: base.robot
     options: {{name: MobileSim, serial: "PRA-1"}}
 """
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def drive_session(port: serial.Serial, serial_line: bool) -> None:

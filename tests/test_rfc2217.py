@@ -21,15 +21,9 @@ import serial
 
 from bench.cli import main
 from bench.ports import open_port
-from tests.conftest import ThreadedPanel, poll, read_exactly
+from tests.conftest import ThreadedPanel, free_port, poll, read_exactly
 
 pytestmark = pytest.mark.timeout(60)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def listening(port: int) -> bool:
