@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import os
 import statistics
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -115,20 +116,25 @@ def set_acknowledged(ctx: Context) -> None:
         ctx.note(f"beacon {addr}: key {key} level {level} dB")
 
 
+@contextmanager
 def _second_link(ctx: Context, option: str, baud: int,
-                 decoder: Callable[[], Decoder[Any]] | None, protocol: str) -> Link:
+                 decoder: Callable[[], Decoder[Any]] | None, protocol: str) -> Iterator[Link]:
     """A link on the port the option ``option`` names (a path or URL), with its input
-    discarded (earlier cases may have left bytes in it); the case SKIPs without it."""
+    discarded (earlier cases may have left bytes in it), closed when the case is done;
+    the case SKIPs without it."""
     where = ctx.option(option)
     if not where:
         ctx.skip(f"no {option} line (--set {option}=PORT)")
     port = open_port(str(where), baud, timeout=READ_TICK)
-    link = Link(port, ctx.clock, decoder, protocol, protocol)
-    link.quiet(0.2)
-    return link
+    try:
+        link = Link(port, ctx.clock, decoder, protocol, protocol)
+        link.quiet(0.2)
+        yield link
+    finally:
+        port.close()
 
 
-def _receiver(ctx: Context) -> Link:
+def _receiver(ctx: Context) -> AbstractContextManager[Link]:
     """The receiver board's line (option ``receiver``), its detections decoded."""
     return _second_link(ctx, "receiver", dtmf.RX_BAUD, dtmf.DetectionDecoder, "dtmf")
 
@@ -157,8 +163,7 @@ def fire_detected(ctx: Context) -> None:
     the fired beacon's MT8870 code (as PING reports its key) within ``detect_within``
     (docs/beacons.md: burst latency + flight + t_rec ≈ 30 ms; docs/dtmf.md: 11.46 ms of
     frame)."""
-    rx = _receiver(ctx)
-    try:
+    with _receiver(ctx) as rx:
         addr = _fired(ctx)
         key, _ = _pong(ctx, addr)
         fired = _fire(ctx, addr)
@@ -177,22 +182,17 @@ def fire_detected(ctx: Context) -> None:
                   f"{key} is code {dtmf.MT8870_CODE[key]}")
         ctx.note(f"beacon {addr} key {key}: {dtmf.annotate(det)}, {after * 1e3:.0f} ms "
                  f"after FIRE (wire time of the frame {DETECTION_SECONDS * 1e3:.1f} ms)")
-    finally:
-        rx.port.close()
 
 
 def fire_bad_crc_not_fired(ctx: Context) -> None:
     """A FIRE whose CRC byte is wrong fires nothing: no detection within
     ``detect_within`` (docs/dtmf.md: a bad CRC is an error; the frame is dropped)."""
-    rx = _receiver(ctx)
-    try:
+    with _receiver(ctx) as rx:
         addr = _fired(ctx)
         fired = _fire(ctx, addr, crc_ok=False)
         got = rx.listen(float(ctx.option("detect_within")) + fired - ctx.clock.now())
         ctx.check(not got, f"a FIRE with a bad CRC to beacon {addr} was fired: the "
                            f"receiver sent {_heard(rx)}")
-    finally:
-        rx.port.close()
 
 
 CODE_CASES = (
@@ -293,7 +293,8 @@ def _fires(heard: list[Heard]) -> list[Heard]:
     return [h for h in heard if h.request.cmd == dtmf.FIRE]
 
 
-def _radio(ctx: Context) -> Link:
+def _radio(ctx: Context) -> AbstractContextManager[Link]:
+    """The radio line the base station listens to (option ``radio``)."""
     return _second_link(ctx, "radio", radio.BAUD, None, "radio")
 
 
@@ -308,14 +309,12 @@ def _to_robot(ctx: Context, link: Link, rid: int | None = None) -> float:
 def _watch(ctx: Context, beacons: Beacons) -> list[Heard]:
     """Serve for option ``window`` s; with a radio line, one frame to the robot first (a
     base station on a live radio needs none)."""
-    if ctx.option("radio"):
-        link = _radio(ctx)
-        try:
-            _to_robot(ctx, link)
-            return beacons.serve(float(ctx.option("window")))
-        finally:
-            link.port.close()
-    return beacons.serve(float(ctx.option("window")))
+    window = float(ctx.option("window"))
+    if not ctx.option("radio"):
+        return beacons.serve(window)
+    with _radio(ctx) as link:
+        _to_robot(ctx, link)
+        return beacons.serve(window)
 
 
 def frames_valid(ctx: Context) -> None:
@@ -379,12 +378,9 @@ def fire_schedule(ctx: Context) -> None:
     is not taken for the device's: FIRE 0 within ``guard_tolerance`` of the guard, each
     later FIRE within ``spacing_tolerance`` of k × spacing after FIRE 0 (the suite's port
     latency cancels). The medians and the worst cycle are noted."""
-    link = _radio(ctx)
-    try:
+    with _radio(ctx) as link:
         beacons = Beacons(ctx)
         cycles = [_cycle(ctx, beacons, link) for _ in range(int(ctx.option("cycles")))]
-    finally:
-        link.port.close()
     order = _order(ctx, cycles[0][1])
     ctx.check(bool(order), f"no FIRE within {ctx.option('period')} s of a frame to the robot")
     errors: list[list[float]] = []   # per cycle: FIRE 0 off the guard, FIRE k off k·spacing
@@ -418,16 +414,13 @@ def one_cycle_at_a_time(ctx: Context) -> None:
     """(radio) A second frame to the robot, sent ``overlap`` s after the first one ended
     (inside the cycle), starts no new cycle: the FIREs are one cycle's, on the first
     frame's schedule rather than the second's (docs/beacons.md: cycles never overlap)."""
-    link = _radio(ctx)
-    try:
+    with _radio(ctx) as link:
         beacons = Beacons(ctx)
         _, reference = _cycle(ctx, beacons, link)
         end = _to_robot(ctx, link)
         beacons.serve(end + float(ctx.option("overlap")) - ctx.clock.now())
         second = _to_robot(ctx, link)
         beacons.serve(end + float(ctx.option("period")) - ctx.clock.now())
-    finally:
-        link.port.close()
     order = _order(ctx, reference)
     fires = [h for h in _fires(beacons.heard) if h.t > end]
     got = [h.request.addr for h in fires]
@@ -450,16 +443,13 @@ def other_traffic_ignored(ctx: Context) -> None:
     others = {"the robot's query": radio.frame(radio.PheromoneQuery(rid, 0, 0, 0)),
               f"a reply to robot {(rid + 1) & 0xFF}": radio.frame(
                   radio.PheromoneReply((rid + 1) & 0xFF, *RADIO_REPLY))}
-    link = _radio(ctx)
-    try:
+    with _radio(ctx) as link:
         beacons = Beacons(ctx)
         for what, wire in others.items():
             link.send(wire)
             fires = _fires(beacons.serve(float(ctx.option("period"))))
             ctx.check(not fires, f"{what} started a cycle: FIRE to "
                                  f"{[h.request.addr for h in fires]}")
-    finally:
-        link.port.close()
     ctx.note(f"no FIRE after {' or '.join(others)}")
 
 

@@ -33,7 +33,6 @@ from wires.dle import DleDecoder, DleFrame
 
 CASES_DIR = os.path.join(os.path.dirname(__file__), "cases")
 HOST_TABLE = os.path.join(CASES_DIR, "radio_host.yaml")
-BAUD = radio.BAUD
 STUFFED_RID = dle.DLE       # RID 16: its byte must go on the wire as 10 10
 #: A query whose fields all hold 0x10: x = 0x1010, y = 0x0010, phi = 0x0110 = 272°
 STUFFED_POSE = (0x1010, 0x0010, 0x0110)
@@ -75,7 +74,7 @@ DEVICE_OPTIONS: dict[str, Any] = {
 }
 
 
-def wire_time(nbytes: int, baud: int = BAUD) -> float:
+def wire_time(nbytes: int, baud: int = radio.BAUD) -> float:
     """Seconds ``nbytes`` take on an 8N1 line."""
     return nbytes * BITS_PER_BYTE / baud
 
@@ -277,7 +276,7 @@ def host_suite(options: Mapping[str, Any]) -> Suite:
     merged = {**HOST_OPTIONS, **options}
     table = [_stuffing(c) for c in load_table(HOST_TABLE, wire_options(merged), MACROS)]
     return Suite("radio", "host", "The suite plays a robot: pheromone queries in DLE "
-                 "frames at 9600 baud; the pheromone server is on the port.", BAUD,
+                 "frames at 9600 baud; the pheromone server is on the port.", radio.BAUD,
                  [*HOST_CASES, *table], DleDecoder, "radio", "radio", HOST_OPTIONS,
                  lambda ctx: ctx.link.quiet())
 
@@ -428,5 +427,5 @@ def device_suite(options: Mapping[str, Any]) -> Suite:
     """A radio client on the port; the suite plays the pheromone server."""
     return Suite("radio", "device", "The suite plays the pheromone server (and sends a "
                  "DefineTarget to start a trail-mode client); a radio client is on the "
-                 "port.", BAUD, DEVICE_CASES, DleDecoder, "radio", "radio", DEVICE_OPTIONS,
-                 lambda ctx: ctx.link.quiet())
+                 "port.", radio.BAUD, DEVICE_CASES, DleDecoder, "radio", "radio",
+                 DEVICE_OPTIONS, lambda ctx: ctx.link.quiet())
