@@ -9,7 +9,9 @@ Three emulators over the shared world (``beacons:`` in the world, :mod:`emulator
     written so that its last byte ends ``guard + k·spacing`` s after the radio frame's end.
     A frame that ends while a cycle is still running starts none (counted in ``skipped``).
     ``fault`` (testing only): ``any_frame`` starts a cycle on every radio frame, whoever
-    it is for; ``overlap`` starts one even while a cycle is running.
+    it is for; ``overlap`` starts one even while a cycle is running; ``reanchor`` moves
+    the FIREs still to come onto the schedule of a frame that ends during the cycle (a
+    firmware that reloads its cycle timer on every frame).
 ``dtmf_beacons`` — the beacon MCUs on the strobe bus (one device answers for every beacon
     of the world, by address). FIRE: the beacon emits its burst ``latency`` s after the
     frame's last byte; PING and SET are answered after ``reply_delay``. Malformed frames
@@ -76,7 +78,7 @@ class RadioListener:
 # --- the base station ---------------------------------------------------------------------
 
 #: The base station's fault switches (option ``fault``: a name or a list of names).
-BASE_FAULTS = ("any_frame", "overlap")
+BASE_FAULTS = ("any_frame", "overlap", "reanchor")
 
 
 class BaseStation(Device):
@@ -101,7 +103,7 @@ class BaseStation(Device):
         self.strobe: Port | None = None
         self.stats = {"frames": 0, "cycles": 0, "skipped": 0, "fires": 0, "replies": 0}
         self._busy_until = -math.inf
-        self._timers: list[tuple[float, Timer]] = []   # (when, timer): FIREs to come
+        self._timers: list[tuple[float, int, Any, Timer]] = []  # (when, k, beacon, timer)
         self._seq = 0
         self._reply_decoder = dtmf.StrobeDecoder()
 
@@ -130,18 +132,32 @@ class BaseStation(Device):
         if self.clock is None:
             return
         now = self.clock.now()
+        self._timers = [entry for entry in self._timers if entry[0] > now]  # the fired go
         if now < self._busy_until and "overlap" not in self.faults:
             self.stats["skipped"] += 1
+            if "reanchor" in self.faults:
+                pending, self._timers = self._timers, []
+                for _, k, beacon, timer in pending:
+                    timer.cancel()
+                    self._schedule(now, k, beacon)
+                self._busy_until = now + self._length()
             return
-        o = self.options
         order = self.order()
         self.stats["cycles"] += 1
-        self._busy_until = now + float(o["guard"]) + len(order) * float(o["spacing"])
-        self._timers = [(at, t) for at, t in self._timers if at > now]  # the fired go
+        self._busy_until = now + self._length()
         for k, beacon in enumerate(order):
-            ends = now + float(o["guard"]) + k * float(o["spacing"])
-            at = ends - self.fire_time
-            self._timers.append((at, self.clock.call_at(at, self._fire, beacon)))
+            self._schedule(now, k, beacon)
+
+    def _length(self) -> float:
+        """A cycle's length: the guard and one spacing per beacon fired."""
+        return float(self.options["guard"]) + len(self.order()) * float(self.options["spacing"])
+
+    def _schedule(self, start: float, k: int, beacon: Any) -> None:
+        """FIRE k of a cycle started at ``start``: its last byte ``guard + k·spacing``
+        after it."""
+        o = self.options
+        at = start + float(o["guard"]) + k * float(o["spacing"]) - self.fire_time
+        self._timers.append((at, k, beacon, self.clock.call_at(at, self._fire, beacon)))
 
     def _fire(self, beacon: Any) -> None:
         if self.strobe is None:
@@ -152,8 +168,8 @@ class BaseStation(Device):
         self.stats["fires"] += 1
 
     def detach(self) -> None:
-        for _, t in self._timers:
-            t.cancel()
+        for *_, timer in self._timers:
+            timer.cancel()
         self._timers = []
         super().detach()
 

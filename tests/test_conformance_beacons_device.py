@@ -27,7 +27,7 @@ h = bytes.fromhex
 
 # the first cycle's FIREs (burst 100 ms, seq 1, 2, 3): docs/dtmf.md's layout
 FIRST_CYCLE = h("A5 01 01 02 64 01 32  A5 02 01 02 64 02 9E  A5 03 01 02 64 03 0D")
-BASES = {"plain": None, "any_frame": "any_frame", "overlap": "overlap"}
+BASES = {"plain": None, "any_frame": "any_frame", "overlap": "overlap", "reanchor": "reanchor"}
 DEVICE_CASES = {"frames_valid", "fires_addressed", "fire_schedule", "one_cycle_at_a_time",
                 "other_traffic_ignored"}
 
@@ -87,11 +87,12 @@ def test_the_base_station_passes_every_device_case(bases):
     schedule = outcomes["fire_schedule"].notes[0]
     assert schedule.startswith("3 cycles of FIRE to [1, 2, 3]: FIRE 0 off the guard by ")
     stats = bases.panel.device_status()["radio_plain.base"]
-    assert stats["skipped"] == 1      # one_cycle_at_a_time's second frame
+    assert stats["skipped"] == 3      # one_cycle_at_a_time's second frames (3 trials)
 
 
 @pytest.mark.parametrize("name, case", [("any_frame", "other_traffic_ignored"),
-                                        ("overlap", "one_cycle_at_a_time")])
+                                        ("overlap", "one_cycle_at_a_time"),
+                                        ("reanchor", "one_cycle_at_a_time")])
 def test_each_base_fault_fails_exactly_its_case(bases, name, case):
     outcomes = run_device(bases, name, ["fire_schedule", "one_cycle_at_a_time",
                                         "other_traffic_ignored"])

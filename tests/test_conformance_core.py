@@ -363,7 +363,7 @@ def test_every_registered_suite_builds_with_its_defaults() -> None:
     ("modbus_io", "answer_foreign_ids, bad_crc"),
     ("rfid_reader", "no_abort, keep_crc"),
     ("dtmf_beacons", "no_crc_check, fire_ack"),
-    ("dtmf_base", "any_frame, overlap"),
+    ("dtmf_base", "any_frame, overlap, reanchor"),
 ])
 def test_every_emulator_names_its_fault_switches(kind, known) -> None:
     from emulators.registry import device_class

@@ -233,7 +233,8 @@ DEVICE_OPTIONS: dict[str, Any] = {
     "radio_latency": 0.0,     # s a radio modem adds before the base station hears the end
     "guard_tolerance": 0.02,  # s: FIRE 0's allowed error (the suite's port latency is in it)
     "spacing_tolerance": 0.005,  # s: the allowed error of each FIRE against FIRE 0
-    "cycles": 5,              # radio frames fire_schedule sends (judged on the median)
+    "cycles": 5,              # radio frames fire_schedule sends, trials of
+                              # one_cycle_at_a_time (both judged on the median)
     "period": 1.0,            # s between them (must exceed a cycle, guard + n·spacing)
     "overlap": 0.05,          # s after the first frame's end that the second one ends
     "window": 1.0,            # s each case watches the bus (frames_valid, fires_addressed)
@@ -411,28 +412,48 @@ def _ms_list(values: list[float]) -> str:
 
 
 def one_cycle_at_a_time(ctx: Context) -> None:
-    """(radio) A second frame to the robot, sent ``overlap`` s after the first one ended
-    (inside the cycle), starts no new cycle: the FIREs are one cycle's, on the first
-    frame's schedule rather than the second's (docs/beacons.md: cycles never overlap)."""
+    """(radio) A second frame to the robot, ending ``overlap`` s after the first one (inside
+    the cycle, after FIRE 0), starts no new cycle: the FIREs are one cycle's, in order (a
+    cycle started over, or a second one interleaved, adds FIREs), and the FIREs after the
+    second frame keep the first frame's schedule (docs/beacons.md: cycles never overlap).
+    They are timed against the trial's FIRE 0, which the second frame came too late to
+    move, so that a stall before the base station heard the first frame cancels; the
+    verdict is on the median over ``cycles`` trials, so that a stall of the suite's own
+    host is not taken for a moved schedule."""
+    trials: list[tuple[float, float, list[Heard]]] = []   # (first end, second end, FIREs)
     with _radio(ctx) as link:
         beacons = Beacons(ctx)
         _, reference = _cycle(ctx, beacons, link)
-        end = _to_robot(ctx, link)
-        beacons.serve(end + float(ctx.option("overlap")) - ctx.clock.now())
-        second = _to_robot(ctx, link)
-        beacons.serve(end + float(ctx.option("period")) - ctx.clock.now())
+        for _ in range(int(ctx.option("cycles"))):
+            end = _to_robot(ctx, link)
+            heard = beacons.serve(end + float(ctx.option("overlap")) - ctx.clock.now())
+            second = _to_robot(ctx, link)
+            heard += beacons.serve(end + float(ctx.option("period")) - ctx.clock.now())
+            trials.append((end, second, _fires(heard)))
     order = _order(ctx, reference)
-    fires = [h for h in _fires(beacons.heard) if h.t > end]
-    got = [h.request.addr for h in fires]
     ctx.check(bool(order), f"no FIRE within {ctx.option('period')} s of a frame to the robot")
-    ctx.check(got == order, f"a second frame ending {(second - end) * 1e3:.0f} ms after the "
-                            f"first: FIRE to {got}, one cycle is {order}")
-    shift = statistics.median(_late_by(ctx, end, fires))
-    ctx.check(shift < (second - end) / 2,
-              f"the FIREs are {shift * 1e3:.0f} ms (median) off the first frame's schedule: "
-              f"the second frame, ending {(second - end) * 1e3:.0f} ms later, restarted it")
-    ctx.note(f"a second frame ended {(second - end) * 1e3:.0f} ms into the cycle: "
-             f"FIRE to {got}, {shift * 1e3:+.1f} ms (median) off the first frame's schedule")
+    spacing = float(ctx.option("spacing"))
+    moved: list[float] = []   # FIRE k after the second frame: off k·spacing after FIRE 0
+    for i, (end, second, fires) in enumerate(trials):
+        got = [h.request.addr for h in fires]
+        ctx.check(got == order, f"trial {i}: a second frame ending "
+                                f"{(second - end) * 1e3:.0f} ms after the first: FIRE to "
+                                f"{got}, one cycle is {order}")
+        ctx.check(fires[0].t < second, f"trial {i}: FIRE 0 came after the second frame "
+                                       f"(overlap {ctx.option('overlap')} s must exceed the "
+                                       f"guard)")
+        moved += [h.t - fires[0].t - k * spacing for k, h in enumerate(fires) if h.t > second]
+    apart = statistics.median(second - end for end, second, _ in trials)
+    ctx.check(bool(moved), f"no FIRE after a second frame {apart * 1e3:.0f} ms into the "
+                           f"cycle (overlap must leave FIREs to come)")
+    shift = statistics.median(moved)
+    ctx.check(shift < apart / 2,
+              f"the FIREs after the second frame are {shift * 1e3:.0f} ms (median) off the "
+              f"first frame's schedule: the second frame, ending {apart * 1e3:.0f} ms later "
+              f"(median), moved it")
+    ctx.note(f"{len(trials)} trials, a second frame {apart * 1e3:.0f} ms (median) into the "
+             f"cycle: FIRE to {order}, those after it {shift * 1e3:+.1f} ms (median) off the "
+             f"first frame's schedule")
 
 
 def other_traffic_ignored(ctx: Context) -> None:
