@@ -184,6 +184,12 @@ def bursts(exchanges: Iterable[Exchange]) -> list[Exchange]:
     return out
 
 
+def rare(count: int, total: int) -> bool:
+    """Whether ``count`` strays among ``total`` events are few enough to be the suite's own
+    host (a timer stall shifts one reading): at most one, or under one in ten."""
+    return count < max(2, total / 10)
+
+
 def describe(protocol: str, data: bytes) -> list[str]:
     """``data`` decoded by ``protocol`` (a ``wires.registry`` name): one line per frame,
     then the decoding errors and any bytes of an incomplete frame."""

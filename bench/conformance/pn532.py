@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from bench.conformance.core import Case, Context, Suite
+from bench.conformance.core import Case, Context, Suite, rare
 from bench.conformance.table import load_table
 from emulators.ntag import Ntag, parse_uid
 from emulators.rfid_reader import Pn532Device
@@ -594,7 +594,7 @@ def acks_handled(ctx: Context, s: Session) -> None:
         ctx.note(f"{unconfirmed} SetSerialBaudrate response(s) not followed by the host's ACK")
     if early:
         ctx.note(f"{len(early)} of {commands} command(s) early, the first: {early[0]}")
-    ctx.check(len(early) < max(2, commands / 10),
+    ctx.check(rare(len(early), commands),
               f"{len(early)} of {commands} commands came before the previous one's ACK, "
               f"the first: {early[0] if early else ''}")
 

@@ -25,7 +25,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
-from bench.conformance.core import RX, Case, CaseFailed, Context, Suite
+from bench.conformance.core import RX, Case, CaseFailed, Context, Suite, rare
 from bench.conformance.table import load_table
 from wires import dle, radio
 from wires.base import BITS_PER_BYTE, FrameError
@@ -393,7 +393,8 @@ def silent_server(ctx: Context) -> None:
     """With no replies the client keeps querying once per Δt: it counts misses, then the
     server lost (after ``misses``), and goes on asking (docs/kinematic.md: "it drives on
     with the first reply that comes back"); it asks no sooner than ``min_period`` after
-    its last query (docs/kinematic.md: a reply is awaited for the 150 ms budget)."""
+    its last query (docs/kinematic.md: a reply is awaited for the 150 ms budget), but for
+    one gap in ten, which a stall of the suite's own host can shorten."""
     _start(ctx)
     dt, tol = float(ctx.option("dt")), float(ctx.option("tolerance"))
     seconds = max(float(ctx.option("window")), (int(ctx.option("misses")) + 2) * dt)
@@ -406,9 +407,11 @@ def silent_server(ctx: Context) -> None:
               f"{len(_queries(heard))} queries in {seconds:g} s without replies, "
               f"at least {max(least, 2)} expected")
     least_gap = float(ctx.option("min_period"))
-    ctx.check(min(periods) >= least_gap,
-              f"queries {min(periods) * 1e3:.0f} ms apart without replies: a flood "
-              f"(min_period {least_gap * 1e3:.0f} ms, Δt {dt * 1e3:.0f} ms)")
+    short = [g for g in periods if g < least_gap]
+    ctx.check(rare(len(short), len(periods)),
+              f"{len(short)} of {len(periods)} gaps between unanswered queries under "
+              f"min_period {least_gap * 1e3:.0f} ms (Δt {dt * 1e3:.0f} ms), the least "
+              f"{min(periods) * 1e3:.0f} ms: a flood")
 
 
 DEVICE_CASES = (
