@@ -414,6 +414,27 @@ def test_stall_backs_off_through_move() -> None:
     assert rig.core.nav.stats.stalls == 1
 
 
+def test_a_stall_while_turning_halts_and_heads_again() -> None:
+    """A turn blocked by a translation still running (the halt's MOVE 0 driving back to
+    where the robot was, into the box beside it): halt, HEAD again, look again 0.5 s on."""
+    rig = Rig(mode="goal", start=START)
+    t = rig.up()
+    rig.core.radio_bytes(TARGET_0_500_0, t + 0.1)
+    rig.tick(t + 0.25)
+    assert rig.commands() == [HEAD90] and rig.core.nav.state == TURN
+    rig.sip = Sip(stall_bumpers=0x0121)   # both wheels stalled, rear bumper 5 pressed
+    rig.tick(t + 0.5)
+    assert rig.commands() == [RVEL0, MOVE0, HEAD90]
+    assert rig.core.nav.state == TURN and rig.core.nav.stats.stalls == 1
+    rig.tick(t + 0.75)                    # within stall_retry: the turn is given time
+    assert rig.commands() == [] and rig.core.nav.stats.stalls == 1
+    rig.tick(t + 1.25)                    # still stalled: once more
+    assert rig.commands() == [RVEL0, MOVE0, HEAD90] and rig.core.nav.stats.stalls == 2
+    rig.sip = Sip()                       # free: the turn goes on unhindered
+    rig.tick(t + 2.0)
+    assert rig.commands() == [] and rig.core.nav.stats.stalls == 2
+
+
 def test_status() -> None:
     rig = Rig(start=START)
     rig.sip = Sip(x=100, y=0, th=0, l_vel=100, r_vel=200)

@@ -339,14 +339,21 @@ def test_side_stall_does_not_back_up_and_kicks_the_rebound() -> None:
     assert nav.heading_goal == 90
 
 
-def test_stall_while_turning_is_ignored() -> None:
+def test_stall_while_turning_halts_and_heads_again() -> None:
+    """docs/kinematic.md, A stall while turning: no rebound, no state change; the turn is
+    given stall_retry (0.5 s) before the next look."""
     nav = goal_nav()
     nav.define_target(1000, 1000)
     nav.step(0.0, MapPose(0, 0, 0), CLEAR, False)
     take(nav)
+    assert nav.state == TURN
     nav.step(0.2, MapPose(0, 0, 0), CLEAR, True)
-    assert take(nav) == ([], [])
-    assert nav.stats.stalls == 0
+    assert take(nav) == ([HALT, Action("head", 45)], [])
+    assert nav.state == TURN and nav.stats.stalls == 1
+    nav.step(0.4, MapPose(0, 0, 0), CLEAR, True)         # held: the turn gets its time
+    assert take(nav) == ([], []) and nav.stats.stalls == 1
+    nav.step(0.8, MapPose(0, 0, 45), CLEAR, False)        # turned: on to the drive
+    assert take(nav)[1] == [StateReport(1, DRIVE)]
 
 
 def test_stop_halts_and_goes_idle() -> None:

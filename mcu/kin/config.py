@@ -46,6 +46,7 @@ class KinConfig:
     goal_gain: float = 2.0        # go-to-goal: e = gain × heading error (deg)
     turn_timeout: float = 8.0     # s: a HEAD turn not done by then is sent again
     stall_backoff: int = 200      # mm backed up after a stall
+    stall_retry: float = 0.5      # s a turn is given after a stall's halt and new HEAD
     reaim_on_full_turn: bool = True  # goal mode: H/L wheel pair → stop and re-aim (HEAD)
     early_return: bool = True     # end a detour once the goal's direction reads free
     lost_after: float | None = 2.0  # s of qnil in trail mode → steer for the target (None: no)
@@ -133,7 +134,8 @@ _CHECKS: Mapping[str, Callable[[Any], Any]] = {
     "sip_timeout": _number(0.1, 60.0), "near": _number(1, 100000, integer=True),
     "detour": _number(1, 100000, integer=True), "angular_limit": _number(1, 180, integer=True),
     "goal_gain": _number(positive=True), "turn_timeout": _number(0.5, 600.0),
-    "stall_backoff": _number(0, 5000, integer=True), "reaim_on_full_turn": _flag,
+    "stall_backoff": _number(0, 5000, integer=True), "stall_retry": _number(0.05, 60.0),
+    "reaim_on_full_turn": _flag,
     "early_return": _flag, "lost_after": _optional(_number(0.0, 600.0)),
     "bubble_k": _numbers(8, _number(0, 1000)),
     "bubble_speed": _number(positive=True),

@@ -135,6 +135,9 @@ class Navigator:
                 self._hold_until = now + self.config.stall_backoff / 200.0 + 0.5
             self._enter(OBSTACLE)
             return
+        if stall and self.state in (TURN, REBOUND_TURN):
+            self._turn_stalled(now)
+            return
         self._look = look
         handler = {AIM: self._aim, TURN: self._turn, DRIVE: self._drive,
                    OBSTACLE: self._obstacle, REBOUND_TURN: self._turn,
@@ -173,6 +176,18 @@ class Navigator:
         else:
             self.fuzzy.reset()
             self._enter(DETOUR_DRIVE)
+
+    def _turn_stalled(self, now: float) -> None:
+        """A turn in place can only stall while a translation is still running: the
+        position setpoint of the last halt's MOVE 0, which a robot that rolled past it
+        drives back to (ARCOS runs MOVE and HEAD independently), or of a back-off. Pressed
+        against something, the robot would push there for good and never turn. Halt
+        (MOVE 0 now lands where the robot stands), send the heading again, and give the
+        turn ``stall_retry`` s before the next look."""
+        self.stats.stalls += 1
+        self.actions.append(Action("halt"))
+        self._head(now, self.heading_goal)
+        self._hold_until = now + self.config.stall_retry
 
     def _drive(self, now: float, pose: MapPose, sonar: list[int],
                reading: tuple[int, int] | None) -> None:
