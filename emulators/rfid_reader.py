@@ -284,10 +284,12 @@ class Pn532Device(Device):
         self.target = None
         self.rf_on = True
         uid = _uid_from_initiator(initiator) if brty == 0 and initiator else None
-        self._search(brty, uid, 0)
+        self._search(brty, uid, 0, self.clock.now())
 
-    def _search(self, brty: int, uid: bytes | None, attempt: int) -> None:
-        """One passive activation attempt (each costs ``retry_cost`` when it fails)."""
+    def _search(self, brty: int, uid: bytes | None, attempt: int, start: float) -> None:
+        """One passive activation attempt (each costs ``retry_cost`` when it fails). The
+        attempts keep the chip's own pace from the search's ``start``: a late timer delays
+        one attempt, not all that follow."""
         self._timers.clear()
         tag = None
         if brty == 0:
@@ -302,8 +304,9 @@ class Pn532Device(Device):
         cost = float(self.options["retry_cost"])
         if self.max_retries == FOREVER or attempt < self.max_retries:
             # keep trying: the robot may bring a tag into the field
-            self._timers.append(self._later(max(cost, 1e-3), self._search, brty, uid,
-                                            attempt + 1))
+            due = start + (attempt + 1) * max(cost, 1e-3)
+            self._timers.append(self.clock.call_at(due, self._search, brty, uid, attempt + 1,
+                                                   start))
             return
         if brty == 0:
             self.registers[CIU_FIFO_DATA] = REQA  # the REQA is still in the FIFO

@@ -196,14 +196,22 @@ def test_nfcpy_passes_the_device_suite(bench):
 def adafruit_client(path: str, stop: threading.Event, pages: list[bytes]) -> None:
     """Adafruit CircuitPython PN532 over UART as its examples use it (the constructor
     wakes the chip, configures the SAM and asks for the firmware), then poll for a tag and
-    read pages 4..11 of the first one found, until ``stop``."""
+    read pages 4..11 of the first one found, until ``stop``.
+
+    The driver has a race of its own: a poll that timed out just before the chip's answer
+    came leaves that answer to be read as the next command's ACK, and the driver raises
+    (on a real chip too). An application polls on after it, and so does this client."""
+    from adafruit_pn532.adafruit_pn532 import BusyError
     from adafruit_pn532.uart import PN532_UART
 
     with serial.Serial(path, 115200, timeout=0.1) as port:
         pn = PN532_UART(port, debug=False)
         while not stop.is_set():
-            if pn.read_passive_target(timeout=0.2) is not None and not pages:
-                pages.extend(bytes(pn.ntag2xx_read_block(page)) for page in range(4, 12))
+            try:
+                if pn.read_passive_target(timeout=0.2) is not None and not pages:
+                    pages += [bytes(pn.ntag2xx_read_block(page)) for page in range(4, 12)]
+            except (RuntimeError, BusyError):
+                continue
 
 
 def test_adafruit_passes_the_device_suite(bench):

@@ -395,7 +395,7 @@ class _Timer:
 
 
 class _Timers:
-    """The clock the emulated chip gets: ``call_later`` timers run by :meth:`run_due`."""
+    """The clock the emulated chip gets: timers run by :meth:`run_due`."""
 
     def __init__(self, clock: Any) -> None:
         self.clock, self.pending = clock, []
@@ -403,10 +403,13 @@ class _Timers:
     def now(self) -> float:
         return self.clock.now()
 
-    def call_later(self, delay: float, fn: Callable[..., None], *args: Any) -> _Timer:
-        timer = _Timer(self.clock.now() + delay, fn, args)
+    def call_at(self, when: float, fn: Callable[..., None], *args: Any) -> _Timer:
+        timer = _Timer(when, fn, args)
         self.pending.append(timer)
         return timer
+
+    def call_later(self, delay: float, fn: Callable[..., None], *args: Any) -> _Timer:
+        return self.call_at(self.clock.now() + delay, fn, *args)
 
     def run_due(self) -> None:
         while True:
