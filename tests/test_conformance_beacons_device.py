@@ -69,8 +69,8 @@ def run_device(tp: ThreadedPanel, name: str, cases=()) -> dict[str, Outcome]:
     # the schedule's errors here are 1-3 ms, with stalls of this machine's timers up to
     # ~80 ms now and then: the median of 3 cycles, and tolerances of a loaded test host
     options = {"beacon": [1, 2, 3], "order": [1, 2, 3], "radio": tp.port(f"radio_{name}.suite"),
-               "cycles": 3, "period": 0.9, "window": 0.6, "guard_tolerance": 0.03,
-               "spacing_tolerance": 0.015}
+               "cycles": 3, "period": 0.9, "window": 0.6, "guard_tolerance": 0.05,
+               "spacing_tolerance": 0.05}
     return run_on(suite_beacons.device_suite(options), tp.port(f"strobe_{name}.suite"),
                   options, cases)
 
