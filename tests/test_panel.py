@@ -52,8 +52,8 @@ def test_pacing_4096_bytes_at_9600_take_4_27_s(bench_panel):
         assert read_exactly(b, 4096, timeout=8) == bytes(4096)
         elapsed = time.monotonic() - t0
     wire = 4096 * 10 / 9600
-    # never early (the pacing holds each byte to its slot); late by at most one stall of
-    # the host's timers (up to ~125 ms here) and the reads' polling
+    # early by no more than the reads' granularity (the pacing holds each byte to its
+    # slot); late by at most one stall of the host's timers (up to ~125 ms here)
     assert -0.01 * wire <= elapsed - wire <= 0.06 * wire, elapsed
 
 
