@@ -371,6 +371,13 @@ def _late_by(ctx: Context, end: float, fires: list[Heard]) -> list[float]:
     return [h.t - (start + k * spacing) for k, h in enumerate(fires)]
 
 
+def _off_spacing(ctx: Context, fires: list[Heard]) -> list[float]:
+    """FIRE k's error against ``k·spacing`` after FIRE 0, for k ≥ 1: whatever delayed
+    the whole cycle (the suite's port latency, a late hearing of the frame) cancels."""
+    spacing = float(ctx.option("spacing"))
+    return [h.t - fires[0].t - k * spacing for k, h in enumerate(fires)][1:]
+
+
 def fire_schedule(ctx: Context) -> None:
     """(radio) After each of ``cycles`` frames to the robot, the base station fires the
     beacons in ``order``, FIRE k's last byte ``guard + k·spacing`` after the frame's end
@@ -388,8 +395,7 @@ def fire_schedule(ctx: Context) -> None:
     for i, (end, fires) in enumerate(cycles):
         got = [h.request.addr for h in fires]
         ctx.check(got == order, f"cycle {i}: FIRE to {got}, expected {order}")
-        late = _late_by(ctx, end, fires)
-        errors.append([late[0], *(e - late[0] for e in late[1:])])
+        errors.append([_late_by(ctx, end, fires)[0], *_off_spacing(ctx, fires)])
     guard_tol, spacing_tol = (float(ctx.option(n)) for n in ("guard_tolerance",
                                                              "spacing_tolerance"))
     medians = [statistics.median(column) for column in zip(*errors)]
@@ -432,7 +438,6 @@ def one_cycle_at_a_time(ctx: Context) -> None:
             trials.append((end, second, _fires(heard)))
     order = _order(ctx, reference)
     ctx.check(bool(order), f"no FIRE within {ctx.option('period')} s of a frame to the robot")
-    spacing = float(ctx.option("spacing"))
     moved: list[float] = []   # FIRE k after the second frame: off k·spacing after FIRE 0
     for i, (end, second, fires) in enumerate(trials):
         got = [h.request.addr for h in fires]
@@ -442,7 +447,7 @@ def one_cycle_at_a_time(ctx: Context) -> None:
         ctx.check(fires[0].t < second, f"trial {i}: FIRE 0 came after the second frame "
                                        f"(overlap {ctx.option('overlap')} s must exceed the "
                                        f"guard)")
-        moved += [h.t - fires[0].t - k * spacing for k, h in enumerate(fires) if h.t > second]
+        moved += [e for e, h in zip(_off_spacing(ctx, fires), fires[1:]) if h.t > second]
     apart = statistics.median(second - end for end, second, _ in trials)
     ctx.check(bool(moved), f"no FIRE after a second frame {apart * 1e3:.0f} ms into the "
                            f"cycle (overlap must leave FIREs to come)")
