@@ -13,21 +13,21 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from bench.argtypes import argument, finite_float, ranged_int, signal_value
-from bench.clock import MonotonicClock
+from core.argtypes import argument, finite_float, ranged_int, signal_value
+from core.clock import MonotonicClock
 from bench.conformance import runner as conformance
 from bench.config import FAULT_RANGES, UNPLUG_RANGE, Wiring
 from bench.conformance.table import TableError
 from bench.control import FAULT_FIELDS, request
-from bench.errors import BenchError
-from bench.files import shipped_path
+from core.errors import BenchError
+from core.files import shipped_path
 from bench.experiment.spec import SpecError
 from bench.goal import GoalError, check_goal
 from bench.panel import build_devices, build_world, sayers
 from bench.runner import read_state, run_bench
 from bench.scenario import ScenarioError, check_bindings, parse_scenario
 from bench.sniff import capture_path, follow_lines, render, start_offset
-from bench.version import add_version
+from core.version import add_version
 from bench.wiring import WiringError, load_wiring
 from emulators.registry import Kinds as EmulatorKinds
 from emulators.world import WorldError
@@ -327,7 +327,7 @@ def port_errors(where: str) -> Iterator[None]:
 def send_radio(args: argparse.Namespace, message: Any) -> int:
     """Send ``message`` on the radio port, then, unless ``--wait 0``, wait for the robot's
     answer on the same port: shown when it comes (exit 0), else an error (exit 1)."""
-    from bench.ports import open_port
+    from core.ports import open_port
     from wires import radio
     where = radio_port(args)
     reply = reply_for(message)

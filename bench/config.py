@@ -9,8 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from bench.line import LineSettings
-from bench.numbers import Range
+from core.line import LineSettings
+from core.numbers import Range
 
 ENDPOINT_KINDS = ("pty", "device", "url", "tcp-listen", "internal")
 RESTART_POLICIES = ("never", "on-failure")

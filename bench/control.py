@@ -11,7 +11,7 @@ A Unix socket (never a network port), one JSON object per line each way::
 
 A failed request answers ``{"ok": false, "error": "..."}`` and changes nothing; so does a
 line longer than :data:`MAX_REQUEST` bytes, and the connection goes on with the next line.
-Every number goes through the one rule of :mod:`bench.numbers`: the faults and the unplug
+Every number goes through the one rule of :mod:`core.numbers`: the faults and the unplug
 with the ranges of ``prabench fault`` (:data:`bench.config.FAULT_RANGES`,
 :data:`bench.config.UNPLUG_RANGE`), ``io_set``'s value with its signal's
 (:meth:`SignalRule.check`; only a signal the bench knows, :func:`known_signals`). The
@@ -32,8 +32,8 @@ from collections.abc import Iterable
 from typing import Any, Callable
 
 from bench.config import FAULT_RANGES, UNPLUG_RANGE
-from bench.errors import BenchError, ControlError
-from bench.numbers import Range
+from core.errors import BenchError, ControlError
+from core.numbers import Range
 from bench.panel import Panel, checked, checked_faults
 from emulators.modbus_io import ModbusIoDevice
 from emulators.physics import wrap_angle
@@ -85,7 +85,7 @@ class SignalRule:
 
     def check(self, name: str, value: Any) -> None:
         """Raise :class:`ControlError` unless ``value`` suits the signal ``name``: true or
-        false, or a finite number (the rule of :mod:`bench.numbers`) in ``low..high``, 0 or
+        false, or a finite number (the rule of :mod:`core.numbers`) in ``low..high``, 0 or
         1 for a bit."""
         if type(value) not in (int, float, bool):
             raise ControlError(f"{name}: expected a finite number, true or false, got "

@@ -34,10 +34,10 @@ from typing import IO, Any
 
 import numpy as np
 
-from bench.clock import LoopClock, Timer
-from bench.errors import BenchError, Problem, ProblemsError
-from bench.files import find_data
-from bench.numbers import Range, shown
+from core.clock import LoopClock, Timer
+from core.errors import BenchError, Problem, ProblemsError
+from core.files import find_data
+from core.numbers import Range, shown
 from bench.safefiles import SafeDir
 from wires import radio
 from wires.base import FrameError
@@ -48,7 +48,7 @@ KEYS = ("robot", "at", "within", "timeout", "settle", "radio", "map", "trail")
 ENDINGS = {"goal": "the goal", "timeout": "timed out", "duration": "--for elapsed",
            "interrupted": "interrupted"}
 SAMPLE_EVERY = 0.1   # s between trajectory samples
-#: The numbers of ``goal:`` (bench.numbers): mm within a world's ±1 km; a run of at most
+#: The numbers of ``goal:`` (core.numbers): mm within a world's ±1 km; a run of at most
 #: 30 days (prabench up --for's most); an hour's settling.
 AT_RANGE = Range(-1e6, 1e6)
 GOAL_RANGES = {"within": Range(0, 1e6, low_open=True),

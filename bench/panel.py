@@ -19,11 +19,11 @@ import os
 import zlib
 from typing import Any, Callable
 
-from bench.clock import LoopClock
+from core.clock import LoopClock
 from bench.config import FAULT_RANGES, UNPLUG_RANGE, EmulatorSpec, FaultSettings, Wiring
 from bench.endpoints import KINDS, Endpoint, EndpointContext
-from bench.errors import BenchError, ControlError, Problem
-from bench.numbers import NumberError, Range
+from core.errors import BenchError, ControlError, Problem
+from core.numbers import NumberError, Range
 from bench.scenario import (
     ScenarioRunner,
     Timeline,
@@ -96,7 +96,7 @@ def sayers(wiring: Wiring, devices: dict[str, Any]) -> dict[str, Any]:
 
 
 def checked(name: str, value: Any, rule: Range) -> float:
-    """``value`` as the number ``rule`` takes (:mod:`bench.numbers`), or a
+    """``value`` as the number ``rule`` takes (:mod:`core.numbers`), or a
     :class:`ControlError` that starts with ``name``."""
     try:
         return float(rule.check(value))

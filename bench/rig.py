@@ -2,7 +2,7 @@
 
 Pioneer emulator + world + simulation loop, pheromone server and kinematic MCU core, joined
 by byte pipes that take the UART's time (10 bits per byte at the wire's baud), all timed by
-one :class:`~bench.clock.VirtualClock`. The parts are the very objects the bench and the
+one :class:`~core.clock.VirtualClock`. The parts are the very objects the bench and the
 programs run (:class:`~emulators.pioneer_sip.PioneerDevice`,
 :class:`~ground.pheromone_server.PheromoneService`,
 :class:`~mcu.kin.core.KinematicCore`); only the ports and the clock differ. A minute of
@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bench.clock import VirtualClock
+from core.clock import VirtualClock
 from bench.simulation import Simulation
 from emulators.pioneer_sip import PioneerDevice
 from emulators.world import World

@@ -18,10 +18,10 @@ import signal
 import sys
 from typing import Callable, TextIO
 
-from bench.clock import LoopClock
+from core.clock import LoopClock
 from bench.config import Wiring
 from bench.control import SOCKET_NAME, ControlServer
-from bench.errors import BenchError
+from core.errors import BenchError
 from bench.goal import GoalWatcher, check_goal
 from bench.panel import Panel, build_world
 from bench.safefiles import SafeDir

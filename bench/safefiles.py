@@ -36,8 +36,8 @@ import secrets
 import stat
 from typing import IO, Any, Callable
 
-from bench.clock import MonotonicClock
-from bench.errors import BenchError
+from core.clock import MonotonicClock
+from core.errors import BenchError
 
 #: The modes ``bench.file_mode`` may take: the owner reads and writes; the group, others
 #: or both may be let read; nobody else writes, nothing is executable.
@@ -123,7 +123,7 @@ class SafeDir:
     def open(cls, path: str, *, mode: int = FILE_MODE) -> SafeDir:
         """The directory ``path``, made (with its parents) if missing. The parents are
         followed as they are; ``path`` itself must not be a symlink. Errors are one-line
-        :class:`~bench.errors.BenchError`\\ s."""
+        :class:`~core.errors.BenchError`\\ s."""
         path = os.path.abspath(path)
         parent, name = os.path.split(path)
         try:

@@ -28,8 +28,8 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from bench.errors import Problem, ProblemsError
-from bench.numbers import Range
+from core.errors import Problem, ProblemsError
+from core.numbers import Range
 from emulators.world import COORD_LIMIT, Person, World, _describe
 
 ACTIONS = ("set", "walk", "say")
@@ -79,7 +79,7 @@ class _Checker:
 
 
 def _is_number(v: Any) -> bool:
-    """Whether ``v`` is a number the rule of :mod:`bench.numbers` takes (finite)."""
+    """Whether ``v`` is a number the rule of :mod:`core.numbers` takes (finite)."""
     return Range().takes(v)
 
 

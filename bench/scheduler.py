@@ -12,7 +12,7 @@ import heapq
 import itertools
 from typing import Protocol
 
-from bench.clock import LoopClock, Timer
+from core.clock import LoopClock, Timer
 
 
 class Schedulable(Protocol):

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Any, Protocol
 
-from bench.clock import LoopClock, Timer
+from core.clock import LoopClock, Timer
 
 MAX_CATCH_UP = 50  # steps (0.5 s at 10 ms) run back to back after a stall; beyond: skip
 

@@ -15,8 +15,8 @@ import json
 import os
 from typing import Callable, Iterator, TextIO
 
-from bench.clock import MonotonicClock
-from bench.errors import BenchError
+from core.clock import MonotonicClock
+from core.errors import BenchError
 from wires import registry
 from wires.raw import hex_ascii
 

@@ -27,7 +27,7 @@ import sys
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
-from bench.clock import LoopClock
+from core.clock import LoopClock
 from bench.config import ProgramSpec
 from bench.safefiles import SafeDir
 from bench.wiring import expand

@@ -23,7 +23,7 @@ import json
 import math
 from typing import IO, Any, Callable
 
-from bench.clock import LoopClock, Timer
+from core.clock import LoopClock, Timer
 from bench.safefiles import SafeDir
 
 FLUSH_EVERY = 0.1

@@ -40,7 +40,7 @@ from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
 from math import lcm
 
-from bench.line import LineSettings
+from core.line import LineSettings
 
 
 def garble(data: bytes, tx: LineSettings, rx: LineSettings, *, inpck: bool = True) -> bytes:

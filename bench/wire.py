@@ -31,7 +31,7 @@ import numpy as np
 from bench.config import FaultSettings, WireSpec
 from bench.endpoints import Endpoint
 from bench.lane import Lane
-from bench.line import LineSettings
+from core.line import LineSettings
 from bench.scheduler import Scheduler
 from bench.tap import Capture
 from bench.uart import garble, mismatch

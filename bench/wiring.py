@@ -6,10 +6,10 @@ Contract:
   raise :class:`WiringError`; no other exception escapes, whatever the input.
 * Every problem reads ``FILE:LINE: field.path: message`` (LINE is 1-based, the line of the
   YAML node at fault). All problems are collected in one pass and sorted by line.
-* The text is read with the bench's one YAML composer (:func:`bench.files.compose_yaml`, with
+* The text is read with the bench's one YAML composer (:func:`core.files.compose_yaml`, with
   its limits on size, nesting and aliases) rather than ``safe_load``: the node tree keeps
   line numbers and shows duplicate keys, which ``safe_load`` silently collapses to the last
-  one. Every number goes through the rule of :mod:`bench.numbers`.
+  one. Every number goes through the rule of :mod:`core.numbers`.
 * The schema lives in one place, the ``*_FIELDS`` tables. The rest is a generic reader of
   those tables plus the checks that span entries (ends, emulators, placeholders).
 """
@@ -40,11 +40,11 @@ from bench.config import (
     WireSpec,
     Wiring,
 )
-from bench.errors import BenchError, Problem, ProblemsError
-from bench.files import (MAX_YAML_BYTES, UnreadableFile, YamlScalarError, compose_yaml,
+from core.errors import BenchError, Problem, ProblemsError
+from core.files import (MAX_YAML_BYTES, UnreadableFile, YamlScalarError, compose_yaml,
                          finite_numbers, read_text, yaml_lines, yaml_scalar)
-from bench.line import BYTESIZES, PARITIES, STOPBITS, LineSettings
-from bench.numbers import NumberError, Range
+from core.line import BYTESIZES, PARITIES, STOPBITS, LineSettings
+from core.numbers import NumberError, Range
 from bench.safefiles import FILE_MODES, file_mode
 
 
@@ -184,7 +184,7 @@ def _number(lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = Fals
 
 
 def _ranged(rule: Range) -> Check:
-    """A number the rule of :mod:`bench.numbers` takes: finite, in ``rule``'s range."""
+    """A number the rule of :mod:`core.numbers` takes: finite, in ``rule``'s range."""
     def check(ctx: _Ctx, node: Node, path: str) -> Any:
         if (v := _scalar(ctx, node, path)) is _BAD:
             return v

@@ -31,9 +31,9 @@ import time
 import common  # noqa: F401  (puts the project on sys.path)
 import numpy as np
 
-from bench.clock import LoopClock
+from core.clock import LoopClock
 from bench.config import BenchSettings, EmulatorSpec, EndSpec, WireSpec, Wiring
-from bench.line import LineSettings
+from core.line import LineSettings
 from bench.panel import Panel
 from emulators.modbus_io import char_time, t35
 from wires import modbus_rtu as mb

@@ -33,9 +33,9 @@ import numpy as np
 
 from common import cpu_seconds, timer_lateness  # noqa: E402  (puts the project on sys.path)
 
-from bench.clock import LoopClock, MonotonicClock  # noqa: E402
+from core.clock import LoopClock, MonotonicClock  # noqa: E402
 from bench.config import BenchSettings, EndSpec, WireSpec, Wiring  # noqa: E402
-from bench.line import LineSettings  # noqa: E402
+from core.line import LineSettings  # noqa: E402
 from bench.panel import Panel  # noqa: E402
 
 WARMUP = 1.0

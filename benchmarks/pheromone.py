@@ -30,9 +30,9 @@ import serial
 
 from common import cpu_seconds  # noqa: E402  (puts the project on sys.path)
 
-from bench.clock import LoopClock, MonotonicClock  # noqa: E402
+from core.clock import LoopClock, MonotonicClock  # noqa: E402
 from bench.config import BenchSettings, EndSpec, WireSpec, Wiring  # noqa: E402
-from bench.line import LineSettings  # noqa: E402
+from core.line import LineSettings  # noqa: E402
 from bench.panel import Panel  # noqa: E402
 from ground.pheromap import PheroMap, save_map  # noqa: E402
 from ground.pheromone import fast, reference  # noqa: E402

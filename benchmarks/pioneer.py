@@ -25,7 +25,7 @@ import numpy as np
 
 from common import cpu_seconds, timer_lateness  # noqa: E402  (puts the project on sys.path)
 
-from bench.clock import LoopClock, MonotonicClock  # noqa: E402
+from core.clock import LoopClock, MonotonicClock  # noqa: E402
 from bench.config import BenchSettings, EmulatorSpec, EndSpec, WireSpec, Wiring  # noqa: E402
 from bench.panel import Panel  # noqa: E402
 

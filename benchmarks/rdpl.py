@@ -21,7 +21,7 @@ import numpy as np
 
 from common import cpu_seconds  # noqa: E402  (puts the project on sys.path)
 
-from bench.clock import MonotonicClock  # noqa: E402
+from core.clock import MonotonicClock  # noqa: E402
 from mcu.rdpl import isa  # noqa: E402
 from mcu.rdpl.compiler import compile_source  # noqa: E402
 from mcu.rdpl.vm import Machine  # noqa: E402

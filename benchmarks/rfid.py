@@ -2,7 +2,7 @@
 
 Three tables, each figure with a ratio to a baseline run in the same process:
 
-1. Reads/s per reader at 115200 baud, in simulated time (:class:`bench.clock.VirtualClock`):
+1. Reads/s per reader at 115200 baud, in simulated time (:class:`core.clock.VirtualClock`):
    a :class:`emulators.rfid_reader.Pn532Device` over a world holding one robot and one tag,
    joined to the MCU's :class:`mcu.kin.rfid.TagReader` (default settings, polled every main
    loop tick as :class:`mcu.kin.core.KinematicCore` does) by two :class:`bench.rig.Pipe`s
@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 from common import cpu_seconds  # noqa: F401,E402  (puts the project on sys.path)
 
-from bench.clock import VirtualClock  # noqa: E402
+from core.clock import VirtualClock  # noqa: E402
 from bench.experiment import rfid as exp  # noqa: E402
 from bench.rig import Pipe  # noqa: E402
 from emulators.physics import Pose  # noqa: E402

@@ -2,7 +2,7 @@
 
 A device holds behaviour and talks bytes through a :class:`Port` it is given; it never
 opens a port itself. The bench attaches it to an ``internal`` wire end, and the standalone
-runner (:mod:`emulators.standalone`) attaches the very same object to a real port, so the
+runner (:mod:`bench.standalone`) attaches the very same object to a real port, so the
 conformance path and the bench path are one code path.
 """
 
@@ -12,7 +12,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterable
 from typing import Any, Mapping, Protocol
 
-from bench.clock import LoopClock
+from core.clock import LoopClock
 
 
 class Port(Protocol):

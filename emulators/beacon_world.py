@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from bench.numbers import Range
+from core.numbers import Range
 from emulators.acoustics import BeaconSpec
 from emulators.world import (_BAD, COORD_LIMIT, _Checker, _describe, _list, _mapping, _name,
                              _number, _point)

@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from bench.clock import Timer
+from core.clock import Timer
 from emulators import acoustics, mt8870
 from emulators.base import Device, Port, fault_switches
 from wires import dtmf, radio
@@ -400,10 +400,7 @@ class ReceiverBoard(Device):
         super().detach()
 
 
-def main(argv: list[str] | None = None) -> None:
-    from emulators.dtmf_standalone import main as run
-    run(argv)
+if __name__ == "__main__":  # the entry point: the bench's runner for the three devices
+    from bench.dtmf_standalone import main
 
-
-if __name__ == "__main__":
     main()

@@ -18,6 +18,6 @@ class EchoDevice(Device):
 
 
 if __name__ == "__main__":
-    from emulators.standalone import main
+    from bench.standalone import main
 
     main("echo")

@@ -19,7 +19,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from bench.clock import Timer
+from core.clock import Timer
 from emulators.base import Device, fault_switches
 from emulators.world import World
 from wires import modbus_rtu as mb
@@ -274,6 +274,6 @@ def _window(address: int, count: int, base: int, size: int) -> slice | None:
 
 
 if __name__ == "__main__":
-    from emulators.standalone import main
+    from bench.standalone import main
 
     main("modbus_io")

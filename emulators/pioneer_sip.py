@@ -32,7 +32,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from bench.clock import Timer
+from core.clock import Timer
 from emulators.base import Device, fault_switches
 from emulators.pioneer.motion import Limits
 from emulators.pioneer.robot import PioneerRobot, SensorModel
@@ -429,6 +429,6 @@ def _s32(value: int) -> int:
 
 
 if __name__ == "__main__":
-    from emulators.standalone import main
+    from bench.standalone import main
 
     main("pioneer_sip")

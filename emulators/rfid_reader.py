@@ -446,57 +446,7 @@ HANDLERS = {
 }
 
 
-# --- standalone --------------------------------------------------------------------------
+if __name__ == "__main__":  # the entry point: the bench's one-reader runner
+    from bench.standalone import rfid_main
 
-def main(argv: list[str] | None = None) -> None:
-    """``python -m emulators.rfid_reader --port PATH|URL [--tag FILE | --uid HEX --x MM
-    --y MM] [--baud 115200]``: one reader with a tag always in its field."""
-    import argparse
-    import asyncio
-    import os
-    import tempfile
-
-    from bench.errors import BenchError
-    from emulators.standalone import one_wire, serve
-    from emulators.world import World
-
-    ap = argparse.ArgumentParser(prog="python -m emulators.rfid_reader",
-                                 description="A PN532 reader (HSU) with a floor tag in its "
-                                             "field, on one serial port.")
-    ap.add_argument("--port", required=True, help="serial device path or pyserial URL")
-    what = ap.add_mutually_exclusive_group()
-    what.add_argument("--tag", metavar="FILE", help="tag file: its first tag is in the field")
-    what.add_argument("--uid", default="04A1B2C3D4E5F6", help="uid of the tag (14 hex digits)")
-    ap.add_argument("--x", type=int, default=0, help="the tag's x content, mm")
-    ap.add_argument("--y", type=int, default=0, help="the tag's y content, mm")
-    ap.add_argument("--model", default="ntag213", help="ntag213, ntag215 or ntag216")
-    ap.add_argument("--baud", type=int, default=p.HSU_BAUD,
-                    help="HSU line speed, bit/s (default %(default)s)")
-    ap.add_argument("--no-pacing", action="store_true", help="deliver without UART pacing")
-    ap.add_argument("--run-dir", help="where the capture goes (default: a temporary dir)")
-    ap.add_argument("--for", dest="duration", type=float, metavar="SECONDS",
-                    help="stop after this many seconds (default: until Ctrl-C)")
-    args = ap.parse_args(argv)
-    try:
-        if args.tag:
-            world = World.from_config({"tags": {"file": args.tag}})
-            if not world.tags:
-                raise ValueError(f"{args.tag}: no tags")
-            uid = next(iter(world.tags))
-        else:
-            uid = args.uid.upper()
-            world = World.from_config({"tags": [{"uid": uid, "at": [0, 0], "x": args.x,
-                                                 "y": args.y, "model": args.model}]})
-        ns = argparse.Namespace(port=args.port, tcp=None, count=1, config=None,
-                                option=[f"fixed={uid!r}", f"model={args.model}"],
-                                baud=args.baud, line="8N1", no_pacing=args.no_pacing)
-        wiring = one_wire("rfid_reader", ns)
-        run_dir = args.run_dir or tempfile.mkdtemp(prefix="prabench-rfid_reader-")
-        # the tag lies far from the robot: only ``fixed`` puts it in the field
-        asyncio.run(serve(wiring, os.path.abspath(run_dir), args.duration, world))
-    except (BenchError, ValueError) as e:
-        raise SystemExit(f"rfid_reader: {e}") from None
-
-
-if __name__ == "__main__":
-    main()
+    rfid_main()

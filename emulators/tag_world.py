@@ -26,9 +26,9 @@ import re
 from dataclasses import dataclass
 from typing import Any, Iterator
 
-from bench.errors import Problem
-from bench.files import MAX_YAML_BYTES, UnreadableFile, read_text, read_yaml
-from bench.numbers import Range
+from core.errors import Problem
+from core.files import MAX_YAML_BYTES, UnreadableFile, read_text, read_yaml
+from core.numbers import Range
 from emulators.world import (_BAD, COORD_LIMIT, _Checker, _describe, _list, _mapping,
                              _number, _point)
 

@@ -167,6 +167,6 @@ class VoiceConverter(Device):
 
 
 if __name__ == "__main__":
-    from emulators.standalone import main
+    from bench.standalone import main
 
     main("voice")

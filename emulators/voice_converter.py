@@ -12,6 +12,6 @@ from emulators.voice import VoiceConverter
 __all__ = ["VoiceConverter"]
 
 if __name__ == "__main__":
-    from emulators.standalone import main
+    from bench.standalone import main
 
     main("voice_converter")

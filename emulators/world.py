@@ -25,9 +25,9 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from bench.errors import Problem, ProblemsError
-from bench.files import load_file, read_yaml, yaml_lines  # re-exported: the loaders' names
-from bench.numbers import NumberError, Range, shown
+from core.errors import Problem, ProblemsError
+from core.files import load_file, read_yaml, yaml_lines  # re-exported: the loaders' names
+from core.numbers import NumberError, Range, shown
 from emulators import physics
 from emulators.physics import OdometryModel, Pose
 from emulators.robots import BODIES, RobotBody
@@ -331,7 +331,7 @@ def _fmt(x: float) -> str:
 def _number(ck: _Checker, v: Any, path: str, lo: float, hi: float,
             lo_open: bool = False) -> Any:
     """A finite int or float in the range, as a float (YAML's true is no number): the rule
-    of :mod:`bench.numbers`."""
+    of :mod:`core.numbers`."""
     rule = Range(lo, hi, low_open=lo_open)
     try:
         return rule.check(v)

@@ -37,8 +37,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bench.argtypes import positive_float, ranged_int
-from bench.errors import BenchError
+from core.argtypes import positive_float, ranged_int
+from core.errors import BenchError
 from ground import trails
 from ground.pheromap import (CELL_MM, MAX_PHEROMONE, RESERVED, WALL, MapError, PheroMap,
                              cell_arg, cell_at, cell_centre, load_map, save_map)

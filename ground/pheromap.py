@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bench.errors import BenchError
+from core.errors import BenchError
 
 __all__ = ["CELL_MM", "EMPTY", "MAX_CELL_MM", "MAX_PHEROMONE", "MIN_CELL_MM", "RESERVED",
            "WALL", "MapError", "PheroMap", "cell_arg", "cell_at", "cell_centre", "format_map",

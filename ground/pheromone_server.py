@@ -35,12 +35,12 @@ from typing import Protocol
 
 import serial
 
-from bench.clock import Clock, MonotonicClock
-from bench.errors import BenchError
-from bench.files import find_data
-from bench.ports import open_port
-from bench.stop import StopFlag
-from bench.version import add_version
+from core.clock import Clock, MonotonicClock
+from core.errors import BenchError
+from core.files import find_data
+from core.ports import open_port
+from core.stop import StopFlag
+from core.version import add_version
 from ground.pheromap import CELL_MM, PheroMap, cell_arg, load_map
 from ground.pheromone import (
     DEFAULT_APERTURE,

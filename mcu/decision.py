@@ -33,11 +33,11 @@ from typing import Any, Protocol
 import serial
 from pymodbus.exceptions import ModbusException
 
-from bench.clock import MonotonicClock
-from bench.files import find_data
-from bench.ports import open_port
-from bench.stop import StopFlag
-from bench.version import add_version
+from core.clock import MonotonicClock
+from core.files import find_data
+from core.ports import open_port
+from core.stop import StopFlag
+from core.version import add_version
 from mcu.io_map import IoMap, MapError, Point, load_map
 from mcu.rdpl.compiler import CompileError, compile_program
 from mcu.rdpl.vm import Machine, MoveCommand, ProgramError, TickSource
@@ -455,7 +455,7 @@ def load_program(path: str) -> bytes:
     source that is not UTF-8 is a :class:`CompileError` at its bad byte, a binary larger
     than the EEPROM a :class:`ProgramError`; a file that cannot be read is an
     :class:`OSError` naming it."""
-    from bench.files import UnreadableFile
+    from core.files import UnreadableFile
     from mcu.rdpl.compiler import read_image, read_source
 
     path = find_data(path)

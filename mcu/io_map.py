@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 from yaml.nodes import MappingNode, ScalarNode
 
-from bench.files import MAX_YAML_BYTES, UnreadableFile, compose_yaml, read_text
-from bench.numbers import NumberError, Range, shown
+from core.files import MAX_YAML_BYTES, UnreadableFile, compose_yaml, read_text
+from core.numbers import NumberError, Range, shown
 
 __all__ = ["ANALOG_TABLES", "INPUT_TABLES", "OUTPUT_TABLES", "IoMap", "MapError", "Point",
            "default_map", "load_map", "parse_map"]
@@ -38,7 +38,7 @@ OUTPUT_TABLES = ("coil",)
 _POINT = re.compile(r"([IAO])([0-9]{1,5})")  # more digits: no point of the VM's
 _REF = re.compile(r"([0-9]+)\.([a-z]+)([0-9]+)")
 _KINDS = {"I": (16, INPUT_TABLES), "A": (8, ANALOG_TABLES), "O": (16, OUTPUT_TABLES)}
-MODULE = Range(1, 247, integer=True)  # MODBUS server ids (bench.numbers)
+MODULE = Range(1, 247, integer=True)  # MODBUS server ids (core.numbers)
 ADDRESS = Range(0, 65535, integer=True)
 
 

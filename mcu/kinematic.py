@@ -29,10 +29,10 @@ from dataclasses import dataclass, replace
 
 import serial
 
-from bench.clock import MonotonicClock
-from bench.ports import open_port
-from bench.stop import StopFlag
-from bench.version import add_version
+from core.clock import MonotonicClock
+from core.ports import open_port
+from core.stop import StopFlag
+from core.version import add_version
 from mcu.kin.config import MODES, ConfigError, KinConfig, load_config
 from mcu.kin.core import KinematicCore
 from mcu.localization import BeaconMapError, load_beacon_map

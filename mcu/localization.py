@@ -29,9 +29,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from bench.errors import Problem, ProblemsError
-from bench.files import load_file, read_yaml
-from bench.numbers import Range, shown
+from core.errors import Problem, ProblemsError
+from core.files import load_file, read_yaml
+from core.numbers import Range, shown
 from wires.dtmf import TONES
 
 if TYPE_CHECKING:
@@ -194,7 +194,7 @@ _COORD = Range(-_COORD_LIMIT, _COORD_LIMIT)
 
 
 def _number(v: Any, rule: Range) -> float | None:
-    """``v`` if the rule of :mod:`bench.numbers` takes it in ``rule``, else None."""
+    """``v`` if the rule of :mod:`core.numbers` takes it in ``rule``, else None."""
     return float(v) if rule.takes(v) else None
 
 

@@ -7,7 +7,7 @@ import subprocess
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from bench.clock import MonotonicClock
+from core.clock import MonotonicClock
 from bench.conformance.core import RX, TX, Outcome, Suite, Verdict, run_suite
 from bench.conformance.runner import open_link
 from tests.processes import ROOT

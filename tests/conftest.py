@@ -15,7 +15,7 @@ from typing import Iterator
 
 import pytest
 
-from bench.clock import LoopClock
+from core.clock import LoopClock
 from bench.panel import Panel
 from bench.wiring import parse_wiring
 from emulators.registry import KINDS

@@ -14,7 +14,7 @@ import serial
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bench.clock import VirtualClock
+from core.clock import VirtualClock
 from bench.experiment.beacons import accuracy, drift
 from emulators.base import CollectingPort
 from emulators.dtmf_beacons import BeaconBus

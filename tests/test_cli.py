@@ -15,10 +15,10 @@ from typing import Callable, Iterator
 import pytest
 import serial
 
-from bench.argtypes import finite_float, signal_value
+from core.argtypes import finite_float, signal_value
 from bench.cli import build_parser, main, robot_line
 from bench.control import ControlServer, handle, known_signals
-from bench.errors import ControlError
+from core.errors import ControlError
 from tests.conftest import LINK_WIRING, ROOT, poll, read_exactly
 from tests.test_up import prabench
 
@@ -451,7 +451,7 @@ def _parser_of(build: Callable[[], object]) -> argparse.ArgumentParser:
 
 
 def _program_parsers() -> dict[str, Callable[[], object]]:
-    from emulators import dtmf_standalone, rfid_reader, standalone
+    from bench import dtmf_standalone, standalone
     from ground import map_editor, pheromone_server
     from mcu import decision, kinematic
     from mcu.rdpl import compiler
@@ -461,7 +461,7 @@ def _program_parsers() -> dict[str, Callable[[], object]]:
             "ground.map_editor": lambda: map_editor.main([]),
             "emulators (one port)": lambda: standalone.parse_args("modbus_io", []),
             "emulators.dtmf_beacons": lambda: dtmf_standalone.parse_args([]),
-            "emulators.rfid_reader": lambda: rfid_reader.main([]),
+            "emulators.rfid_reader": lambda: standalone.rfid_main([]),
             "rdplc": lambda: compiler.main([])}
 
 

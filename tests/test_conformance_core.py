@@ -13,7 +13,7 @@ import xml.etree.ElementTree as ET
 import pytest
 import serial
 
-from bench.clock import MonotonicClock
+from core.clock import MonotonicClock
 from bench.conformance import table
 from bench.conformance.core import (RX, TX, Case, Context, Exchange, Link, Suite, Verdict,
                                     bursts, describe, passed, run_suite)

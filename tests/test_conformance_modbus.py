@@ -16,7 +16,7 @@ import pytest
 import serial
 
 from bench.cli import build_parser
-from bench.clock import MonotonicClock
+from core.clock import MonotonicClock
 from bench.conformance import runner
 from bench.conformance.core import Link, Outcome, Verdict, run_suite
 from bench.conformance.modbus import device_suite, host_suite, module_options

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from bench.clock import MonotonicClock
+from core.clock import MonotonicClock
 from bench.conformance import radio as suite_radio
 from bench.conformance.core import Outcome, Suite, Verdict, run_suite
 from bench.conformance.runner import open_link

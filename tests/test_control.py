@@ -18,7 +18,7 @@ from typing import Any
 import pytest
 
 from bench.cli import build_parser
-from bench.clock import VirtualClock
+from core.clock import VirtualClock
 from bench.config import (
     FAULT_RANGES,
     MAX_DELAY,
@@ -31,8 +31,8 @@ from bench.config import (
     Wiring,
 )
 from bench.control import MAX_REQUEST, ControlServer, SignalRule, handle
-from bench.errors import ControlError
-from bench.line import LineSettings
+from core.errors import ControlError
+from core.line import LineSettings
 from bench.panel import Panel
 
 pytestmark = pytest.mark.timeout(60)

@@ -9,7 +9,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from bench.clock import VirtualClock
+from core.clock import VirtualClock
 from bench.goal import GoalError, GoalSpec, GoalWatcher, RobotReports, check_goal, parse_goal
 from bench.panel import build_world
 from bench.wiring import parse_wiring

@@ -33,8 +33,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from bench.errors import BenchError, ProblemsError
-from bench.files import MAX_ALIAS_NODES, MAX_YAML_BYTES, read_yaml
+from core.errors import BenchError, ProblemsError
+from core.files import MAX_ALIAS_NODES, MAX_YAML_BYTES, read_yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 MEMORY = 1 << 30  # bytes of address space a program under test may take

@@ -1,4 +1,4 @@
-"""The one number rule (bench.numbers): what Range takes and refuses, the reasons it gives,
+"""The one number rule (core.numbers): what Range takes and refuses, the reasons it gives,
 and the wording the file loaders build from them."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bench.numbers import MAX_BITS, MAX_DIGITS, REASONS, NumberError, Range, finite, shown
+from core.numbers import MAX_BITS, MAX_DIGITS, REASONS, NumberError, Range, finite, shown
 
 pytestmark = pytest.mark.timeout(60)
 

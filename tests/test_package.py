@@ -22,7 +22,7 @@ pytestmark = pytest.mark.timeout(240)
 #: What a build must not pick up from the tree (it builds in place, so from a copy).
 NOT_SOURCE = shutil.ignore_patterns(".git", ".venv", "run", "build", "*.egg-info",
                                     "__pycache__", ".pytest_cache", ".hypothesis")
-CODE = ("bench", "emulators", "ground", "mcu", "wires")
+CODE = ("core", "bench", "emulators", "ground", "mcu", "wires")
 
 
 def run(argv: list[str], cwd: Path, timeout: float = 60.0) -> subprocess.CompletedProcess:
@@ -153,10 +153,10 @@ def test_up_without_a_wiring_runs_the_shipped_default(installed):
     assert "exited" not in out.stdout, out.stdout
 
 
-# --- bench.files.find_data: the shipped names -------------------------------------------
+# --- core.files.find_data: the shipped names -------------------------------------------
 
 def test_a_shipped_name_is_taken_from_where_it_was_asked_first(tmp_path):
-    from bench.files import find_data
+    from core.files import find_data
     assert find_data("maps/house.txt", tmp_path) == os.path.join(ROOT, "maps/house.txt")
     (tmp_path / "maps").mkdir()
     (tmp_path / "maps" / "house.txt").write_text("# cell 200\n0\n")
@@ -166,6 +166,6 @@ def test_a_shipped_name_is_taken_from_where_it_was_asked_first(tmp_path):
 @pytest.mark.parametrize("name", ["notes/house.txt", "bench/cli.py", "maps/../bench/cli.py",
                                   "maps/nope.txt", "wiring.yml"])
 def test_other_names_are_only_ever_where_they_were_asked(tmp_path, name):
-    from bench.files import find_data, shipped_path
+    from core.files import find_data, shipped_path
     assert find_data(name, tmp_path) == os.path.join(tmp_path, name)
     assert shipped_path(name) is None

@@ -320,7 +320,7 @@ emulators:
 
 
 def test_bad_emulator_option_names_the_wiring_line(tmp_path):
-    from bench.errors import BenchError
+    from core.errors import BenchError
     from tests.conftest import ThreadedPanel
 
     with pytest.raises(BenchError, match=r"test-wiring.yaml:8: emulators.echo: EchoDevice: "

@@ -348,7 +348,7 @@ def test_alone_on_a_port_its_fault_switches_fail_their_cases(plugin, on_pythonpa
     world = tmp_path / "world.yaml"
     world.write_text("sensors:\n  - {kind: analog, name: temperature, value: 83}\n")
     tcp = free_port()
-    alone = ModuleProcess("emulators.standalone", kind, "--tcp", str(tcp), "--world",
+    alone = ModuleProcess("bench.standalone", kind, "--tcp", str(tcp), "--world",
                           str(world), "-o", f"fault={fault}", "--run-dir",
                           str(tmp_path / "run"), "--for", "60")
     try:

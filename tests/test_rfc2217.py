@@ -19,7 +19,7 @@ import pytest
 import serial
 
 from bench.cli import main
-from bench.ports import open_port
+from core.ports import open_port
 from tests.conftest import ThreadedPanel, free_port, poll, read_exactly
 from tests.processes import require_tool
 

@@ -15,7 +15,7 @@ import serial
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bench.clock import VirtualClock
+from core.clock import VirtualClock
 from emulators.base import CollectingPort
 from emulators.ntag import Ntag
 from emulators.physics import Pose

@@ -20,8 +20,8 @@ import serial
 from bench.config import CAPTURE_MAX_BYTES
 from bench.safefiles import RunDirBusy, SafeDir, UnsafeRunDir
 from bench.wiring import WiringError, parse_wiring
-from emulators.standalone import CAPTURE_MAX_BYTES as STANDALONE_MAX
-from emulators.standalone import one_wire, parse_args
+from bench.standalone import CAPTURE_MAX_BYTES as STANDALONE_MAX
+from bench.standalone import one_wire, parse_args
 from tests.conftest import LINK_WIRING, ROOT, BenchProcess, free_port, poll, read_exactly
 from tests.processes import ModuleProcess
 

@@ -7,7 +7,7 @@ import textwrap
 
 import pytest
 
-from bench.clock import LoopClock
+from core.clock import LoopClock
 from bench.panel import Panel
 from bench.scenario import (
     ScenarioError,

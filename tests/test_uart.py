@@ -14,7 +14,7 @@ from math import ceil
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from bench.line import BYTESIZES, PARITIES, STOPBITS, LineSettings
+from core.line import BYTESIZES, PARITIES, STOPBITS, LineSettings
 from bench.uart import _simulate, garble, mismatch
 
 pytestmark = pytest.mark.timeout(60)

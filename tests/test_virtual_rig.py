@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from bench.clock import VirtualClock
+from core.clock import VirtualClock
 from bench.rig import Pipe, Rig
 from emulators.world import World
 from mcu.kin.config import KinConfig

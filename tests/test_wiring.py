@@ -12,8 +12,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from bench.config import EndSpec, FaultSettings, Wiring
-from bench.errors import BenchError
-from bench.line import LineSettings
+from core.errors import BenchError
+from core.line import LineSettings
 from bench.wiring import PLACEHOLDER_RE, Problem, WiringError, expand, load_wiring, parse_wiring
 
 pytestmark = pytest.mark.timeout(60)

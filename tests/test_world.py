@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from bench.errors import BenchError
+from core.errors import BenchError
 from emulators.physics import Pose
 from emulators.robots import P3DX, PEOPLEBOT
 from emulators.world import (Person, Polygon, Room, Segment, World, WorldError,

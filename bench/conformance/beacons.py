@@ -30,7 +30,7 @@ from typing import Any
 
 from bench.conformance.core import READ_TICK, RX, Case, Context, Link, Suite, describe
 from bench.conformance.table import load_table
-from bench.ports import open_port
+from core.ports import open_port
 from wires import dtmf, radio
 from wires.base import BITS_PER_BYTE, NEED_DATA, Decoder, FrameError, NeedData
 

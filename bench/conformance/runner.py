@@ -9,19 +9,19 @@ from typing import Any
 
 import serial
 
-from bench.clock import MonotonicClock
+from core.clock import MonotonicClock
 from bench.conformance.core import Link, Suite, passed, run_suite
 from bench.conformance.registry import DEVICE, HOST, ROLES, SUITES, WIRES
 from bench.conformance.report import junit_xml, text_report
-from bench.files import yaml_value
-from bench.numbers import shown
-from bench.ports import open_port
+from core.files import yaml_value
+from core.numbers import shown
+from core.ports import open_port
 
 
 def parse_set(items: list[str]) -> dict[str, Any]:
     """``--set key=value`` options: YAML scalars, read by the bench's one YAML loader
-    (:func:`bench.files.yaml_value`); a comma makes a list (``id=1,2,3``). A number is
-    finite (:mod:`bench.numbers`). A bad one ends the program with one line."""
+    (:func:`core.files.yaml_value`); a comma makes a list (``id=1,2,3``). A number is
+    finite (:mod:`core.numbers`). A bad one ends the program with one line."""
     out: dict[str, Any] = {}
     for item in items:
         key, sep, value = item.partition("=")

@@ -44,13 +44,13 @@ from dataclasses import dataclass
 from typing import Any
 
 from bench.conformance.core import Case, Context
-from bench.errors import Problem, ProblemsError
-from bench.files import load_file, read_yaml
-from bench.numbers import NumberError, Range, shown
+from core.errors import Problem, ProblemsError
+from core.files import load_file, read_yaml
+from core.numbers import NumberError, Range, shown
 
 Macro = Callable[[bytes], bytes]
 DEFAULT_WITHIN = 0.5
-SECONDS = Range(0, 3600)  # within, gap, then_silence (bench.numbers)
+SECONDS = Range(0, 3600)  # within, gap, then_silence (core.numbers)
 FRAMES = Range(1, 100, integer=True)  # the frames one reply holds
 _TOKEN = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)(?::([^}(]*))?(?:\(([^)]*)\))?\}|\?\?|[^{?]+")
 _STEP_KEYS = {"send", "expect", "within", "gap", "valid", "then_silence", "frames"}

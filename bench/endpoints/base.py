@@ -15,9 +15,9 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Callable, ClassVar
 
-from bench.clock import LoopClock
+from core.clock import LoopClock
 from bench.config import EndSpec, WireSpec
-from bench.line import LineSettings
+from core.line import LineSettings
 
 WRITE_LIMIT = 64 * 1024
 

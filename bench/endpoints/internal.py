@@ -8,7 +8,7 @@ from a pty would (paced, tapped, faulted); what the wire delivers reaches
 from __future__ import annotations
 
 from bench.endpoints.base import Endpoint
-from bench.errors import EndpointError
+from core.errors import EndpointError
 
 
 class DevicePort:

@@ -21,9 +21,9 @@ import termios
 import tty
 
 from bench.endpoints.base import Endpoint, FdWriter
-from bench.errors import EndpointError
+from core.errors import EndpointError
 from bench.safefiles import publish_link
-from bench.line import LineSettings
+from core.line import LineSettings
 
 # struct termios2 (asm-generic/termbits.h): 4 tcflag_t, c_line, c_cc[19], c_ispeed, c_ospeed.
 _TERMIOS2 = struct.Struct("4I B 19s 2I")

@@ -1,6 +1,6 @@
 """``device`` and ``url`` endpoints: a real serial port, or any pyserial URL.
 
-Both go through :func:`bench.ports.open_port` (``serial.serial_for_url``, where a plain
+Both go through :func:`core.ports.open_port` (``serial.serial_for_url``, where a plain
 path is a valid "URL"), so a wire can end at ``/dev/ttyUSB0``, ``rfc2217://host:4000`` or
 ``socket://host:port`` alike. A reader thread does the blocking reads (rfc2217 has no
 pollable descriptor) and hands the bytes to the loop. When the port fails (a USB adapter
@@ -15,8 +15,8 @@ import threading
 import serial
 
 from bench.endpoints.base import Endpoint
-from bench.errors import EndpointError
-from bench.ports import open_port
+from core.errors import EndpointError
+from core.ports import open_port
 
 _READ_TIMEOUT = 0.05  # s: how quickly the reader thread notices pause/close
 _REOPEN_EVERY = 1.0  # s between reopen attempts after a failure

@@ -17,7 +17,7 @@ from __future__ import annotations
 import socket
 
 from bench.endpoints.base import Endpoint, FdWriter
-from bench.errors import EndpointError
+from core.errors import EndpointError
 
 
 class TcpListenEndpoint(Endpoint):

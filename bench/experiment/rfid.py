@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bench.experiment.metrics import track_metrics
-from bench.files import find_data
+from core.files import find_data
 from emulators.world import World
 from ground import map_editor
 from ground.pheromap import load_map

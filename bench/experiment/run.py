@@ -16,7 +16,7 @@ import numpy as np
 
 from bench.experiment.metrics import as_dict, clearance, goal_metrics, track_metrics
 from bench.experiment.spec import Scenario, check_expectations, load_scenario
-from bench.files import shipped_path
+from core.files import shipped_path
 from bench.rig import Rig
 from emulators.world import World
 from ground.pheromap import CELL_MM, load_map

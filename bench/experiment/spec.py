@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from bench.errors import Problem, ProblemsError
-from bench.files import find_data, line_of, load_file, read_yaml
-from bench.numbers import NumberError, Range, shown
+from core.errors import Problem, ProblemsError
+from core.files import find_data, line_of, load_file, read_yaml
+from core.numbers import NumberError, Range, shown
 from emulators.world import World, WorldError
 from ground import map_editor, trails
 from ground.pheromap import CELL_MM, MAX_CELL_MM
@@ -27,7 +27,7 @@ from mcu.kin.config import ConfigError, KinConfig, from_mapping
 KEYS = ("title", "figure", "map", "trail", "server", "world", "wiring", "kinematic", "goals",
         "timeout", "band", "short", "expect", "notes")
 SERVER_KEYS = ("sigma", "aperture", "scale", "cell")
-#: The numbers each setting takes (bench.numbers): robot seconds, mm, the server's
+#: The numbers each setting takes (core.numbers): robot seconds, mm, the server's
 #: parameters (docs/pheromone_server.md), a goal as a radio DefineTarget carries it.
 TIMEOUT = Range(0, 3600, low_open=True)
 BAND = Range(0, 10000, low_open=True)

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bench.clock import Clock
+from core.clock import Clock
 from ground.pheromap import MAX_PHEROMONE, RESERVED, PheroMap, cell_at, is_pheromone
 from ground.pheromone import DEFAULT_APERTURE, DEFAULT_SIGMA, Grid, fast
 

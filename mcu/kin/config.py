@@ -13,9 +13,9 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
-from bench.errors import Problem, ProblemsError
-from bench.files import line_of, load_file, read_yaml
-from bench.numbers import NumberError, Range, shown
+from core.errors import Problem, ProblemsError
+from core.files import line_of, load_file, read_yaml
+from core.numbers import NumberError, Range, shown
 from emulators.world import COORD_LIMIT
 from mcu.kin.fuzzy import FuzzyParams
 from mcu.kin.rebound import DEFAULT_K, DEFAULT_SPTAB, bubble_limits
@@ -84,7 +84,7 @@ class KinConfig:
 def _number(low: float | None = None, high: float | None = None, integer: bool = False,
             positive: bool = False) -> Callable[[Any], Any]:
     """A number of ``low..high`` (``> 0`` with ``positive``), by the rule of
-    :mod:`bench.numbers`: finite, and an integer where one is asked for."""
+    :mod:`core.numbers`: finite, and an integer where one is asked for."""
     rule = Range(0 if positive else -math.inf if low is None else low,
                  math.inf if high is None else high, integer=integer, low_open=positive)
 

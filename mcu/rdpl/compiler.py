@@ -36,9 +36,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from bench.files import UnreadableFile, read_bytes, read_text, shipped_path, write_atomic
-from bench.numbers import MAX_DIGITS
-from bench.version import add_version
+from core.files import UnreadableFile, read_bytes, read_text, shipped_path, write_atomic
+from core.numbers import MAX_DIGITS
+from core.version import add_version
 from mcu.rdpl import isa
 from mcu.rdpl.isa import (CONSTANTS, EEPROM_SIZE, INSTRUCTIONS, OP_END, OP_READ_INPUTS,
                           RESOURCE_BY_INDEX, RESOURCE_BY_NAME, InstructionSpec, Kind,
@@ -499,7 +499,7 @@ def _source_path(name: str) -> tuple[Path, bool]:
 def read_source(path: str | Path) -> str:
     """The text of an RDPL source file: UTF-8, at most :data:`MAX_SOURCE_BYTES`.
     :class:`CompileError` (one error, at the first bad byte) for one that is not;
-    :class:`bench.files.UnreadableFile` for one that cannot be read at all."""
+    :class:`core.files.UnreadableFile` for one that cannot be read at all."""
     try:
         return read_text(path, MAX_SOURCE_BYTES)
     except UnreadableFile as exc:
@@ -512,7 +512,7 @@ def read_source(path: str | Path) -> str:
 def read_image(path: str | Path) -> bytes:
     """The bytes of an RDPL binary, never more than the EEPROM's 4096 and one read (a
     bigger file is a :class:`isa.ProgramError`, as :func:`isa.decode_program` says of a
-    program too large); :class:`bench.files.UnreadableFile` for one that cannot be read."""
+    program too large); :class:`core.files.UnreadableFile` for one that cannot be read."""
     try:
         return read_bytes(path, EEPROM_SIZE)
     except UnreadableFile as exc:

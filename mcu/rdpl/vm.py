@@ -270,7 +270,7 @@ def _prescale(events: int, count: int, reload: int) -> tuple[int, int]:
 
 class TickSource:
     """Whole 10 ms ticks elapsed on an injected clock (anything with ``now()``, e.g.
-    :class:`bench.clock.MonotonicClock`): ``machine.tick(source.poll())`` before each
+    :class:`core.clock.MonotonicClock`): ``machine.tick(source.poll())`` before each
     scan keeps the timebase on the clock's time without drift (the remainder carries)."""
 
     def __init__(self, clock: _Clock, tick_seconds: float = TICK_SECONDS) -> None:

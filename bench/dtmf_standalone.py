@@ -14,10 +14,10 @@ import asyncio
 import os
 import tempfile
 
-from bench.errors import BenchError
+from core.errors import BenchError
 from bench.wiring import parse_wiring
 from emulators.registry import KINDS
-from emulators.standalone import serve
+from bench.standalone import serve
 from emulators.world import World, load_world_file
 from wires import dtmf
 

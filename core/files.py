@@ -21,8 +21,8 @@ from yaml.events import AliasEvent
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 from yaml.resolver import Resolver
 
-from bench.errors import BenchError, Problem, ProblemsError
-from bench.numbers import MAX_DIGITS, NumberError, Range, shown
+from core.errors import BenchError, Problem, ProblemsError
+from core.numbers import MAX_DIGITS, NumberError, Range, shown
 
 
 class UnreadableFile(BenchError):
@@ -287,7 +287,7 @@ def yaml_scalar(node: ScalarNode, loader: yaml.SafeLoader) -> Any:
     """The Python value of a scalar node, by its tag (``loader``: a ``yaml.SafeLoader``
     whose constructors are used); :class:`YamlScalarError` for a tag the safe loader does
     not know, a value its tag refuses (``!!int nine``), or a number longer than
-    :data:`bench.numbers.MAX_DIGITS` characters (Python would refuse to convert it, or
+    :data:`core.numbers.MAX_DIGITS` characters (Python would refuse to convert it, or
     take long)."""
     tag = node.tag.replace(_TAG, "!!")
     if node.tag not in loader.yaml_constructors:
@@ -428,7 +428,7 @@ def read_yaml(text: str, source: str) -> tuple[Any, dict[str, int], list[Problem
 def finite_numbers(data: Any, source: str, lines: Mapping[str, int], prefix: str = ""
                    ) -> list[Problem]:
     """A problem for every number in plain data (as :func:`read_yaml` gives it) that the
-    rule of :mod:`bench.numbers` refuses whatever its range: NaN, an infinity. For data
+    rule of :mod:`core.numbers` refuses whatever its range: NaN, an infinity. For data
     handed on unchecked (emulator options), so that no NaN reaches a device."""
     problems: list[Problem] = []
     seen: set[int] = set()  # a node named by aliases is looked at once

@@ -1,6 +1,6 @@
 """Run one emulator on one real port, outside a bench: ``python -m emulators.<kind> --port``,
 or any kind a wiring may name, a plug-in's included (``docs/devices.md``):
-``python -m emulators.standalone KIND --port PATH|URL`` (``KIND``: a registered name or
+``python -m bench.standalone KIND --port PATH|URL`` (``KIND``: a registered name or
 ``module:Class``).
 
 The emulator is attached exactly as inside the bench: a one-wire panel whose ends are the
@@ -28,13 +28,13 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any, NoReturn
 
-from bench.clock import LoopClock
+from core.clock import LoopClock
 from bench.config import BenchSettings, EmulatorSpec, EndSpec, WireSpec, Wiring
-from bench.errors import BenchError, Problem
-from bench.files import (MAX_YAML_BYTES, UnreadableFile, finite_numbers, read_text,
+from core.errors import BenchError, Problem
+from core.files import (MAX_YAML_BYTES, UnreadableFile, finite_numbers, read_text,
                          read_yaml, yaml_value)
-from bench.line import LineSettings
-from bench.numbers import shown
+from core.line import LineSettings
+from core.numbers import shown
 from bench.panel import Panel
 from bench.safefiles import SafeDir
 from emulators.registry import KindError, Kinds, device_class, is_reference
@@ -213,14 +213,63 @@ def main(kind: str, argv: list[str] | None = None, prog: str | None = None) -> N
 
 
 def run_any(argv: list[str] | None = None) -> None:
-    """``python -m emulators.standalone KIND [options]``: any kind, plug-ins included."""
+    """``python -m bench.standalone KIND [options]``: any kind, plug-ins included."""
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0].startswith("-"):
-        print("usage: python -m emulators.standalone KIND --port PATH|URL [options]\n"
+        print("usage: python -m bench.standalone KIND --port PATH|URL [options]\n"
               f"KIND: {Kinds.discover().known()}; or a 'module:Class' reference "
               "(docs/devices.md)", file=sys.stderr)
         raise SystemExit(2)
-    main(argv[0], argv[1:], prog=f"python -m emulators.standalone {argv[0]}")
+    main(argv[0], argv[1:], prog=f"python -m bench.standalone {argv[0]}")
+
+
+def rfid_main(argv: list[str] | None = None) -> None:
+    """``python -m emulators.rfid_reader --port PATH|URL [--tag FILE | --uid HEX --x MM
+    --y MM] [--baud 115200]``: one reader with a tag always in its field."""
+    import argparse
+    import asyncio
+    import os
+    import tempfile
+
+    from emulators.world import World
+    from wires import pn532 as p
+
+    ap = argparse.ArgumentParser(prog="python -m emulators.rfid_reader",
+                                 description="A PN532 reader (HSU) with a floor tag in its "
+                                             "field, on one serial port.")
+    ap.add_argument("--port", required=True, help="serial device path or pyserial URL")
+    what = ap.add_mutually_exclusive_group()
+    what.add_argument("--tag", metavar="FILE", help="tag file: its first tag is in the field")
+    what.add_argument("--uid", default="04A1B2C3D4E5F6", help="uid of the tag (14 hex digits)")
+    ap.add_argument("--x", type=int, default=0, help="the tag's x content, mm")
+    ap.add_argument("--y", type=int, default=0, help="the tag's y content, mm")
+    ap.add_argument("--model", default="ntag213", help="ntag213, ntag215 or ntag216")
+    ap.add_argument("--baud", type=int, default=p.HSU_BAUD,
+                    help="HSU line speed, bit/s (default %(default)s)")
+    ap.add_argument("--no-pacing", action="store_true", help="deliver without UART pacing")
+    ap.add_argument("--run-dir", help="where the capture goes (default: a temporary dir)")
+    ap.add_argument("--for", dest="duration", type=float, metavar="SECONDS",
+                    help="stop after this many seconds (default: until Ctrl-C)")
+    args = ap.parse_args(argv)
+    try:
+        if args.tag:
+            world = World.from_config({"tags": {"file": args.tag}})
+            if not world.tags:
+                raise ValueError(f"{args.tag}: no tags")
+            uid = next(iter(world.tags))
+        else:
+            uid = args.uid.upper()
+            world = World.from_config({"tags": [{"uid": uid, "at": [0, 0], "x": args.x,
+                                                 "y": args.y, "model": args.model}]})
+        ns = argparse.Namespace(port=args.port, tcp=None, count=1, config=None,
+                                option=[f"fixed={uid!r}", f"model={args.model}"],
+                                baud=args.baud, line="8N1", no_pacing=args.no_pacing)
+        wiring = one_wire("rfid_reader", ns)
+        run_dir = args.run_dir or tempfile.mkdtemp(prefix="prabench-rfid_reader-")
+        # the tag lies far from the robot: only ``fixed`` puts it in the field
+        asyncio.run(serve(wiring, os.path.abspath(run_dir), args.duration, world))
+    except (BenchError, ValueError) as e:
+        raise SystemExit(f"rfid_reader: {e}") from None
 
 
 if __name__ == "__main__":

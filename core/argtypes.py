@@ -2,7 +2,7 @@
 
 Each raises :class:`argparse.ArgumentTypeError`, so argparse reports the bad value with
 the argument's name (``argument --drop: 2 is outside 0..1``) and exits with status 2. The
-numbers follow the one rule of :mod:`bench.numbers`.
+numbers follow the one rule of :mod:`core.numbers`.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import argparse
 import math
 from typing import Callable
 
-from bench.numbers import NumberError, Range
+from core.numbers import NumberError, Range
 
 SIGNAL_WORDS = {"true": True, "false": False}
 
