@@ -13,7 +13,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from core.argtypes import argument, finite_float, ranged_int, signal_value
+from core.argtypes import argument, finite_float, positive_float, ranged_int, signal_value
 from core.clock import MonotonicClock
 from bench.conformance import runner as conformance
 from bench.config import FAULT_RANGES, UNPLUG_RANGE, Wiring
@@ -23,6 +23,7 @@ from core.errors import BenchError
 from core.files import shipped_path
 from bench.experiment.spec import SpecError
 from bench.goal import GoalError, check_goal
+from bench.hosting import virtual_problems
 from bench.panel import build_devices, build_world, sayers
 from bench.runner import read_state, run_bench
 from bench.scenario import ScenarioError, check_bindings, parse_scenario
@@ -73,8 +74,24 @@ def choose_run_dir(given: str | None, wiring: Wiring) -> str:
 
 def cmd_up(args: argparse.Namespace) -> int:
     wiring = _load(args.wiring)
+    if args.speed is not None and not args.virtual:
+        raise BenchError("--speed: only with --virtual (real time runs at its own pace)")
+    virtual_problems_first(wiring, args.virtual)
     return asyncio.run(run_bench(wiring, choose_run_dir(args.run_dir, wiring), args.duration,
-                                 forever=args.forever))
+                                 forever=args.forever, virtual=args.virtual,
+                                 speed=None if args.speed in (None, "max") else args.speed))
+
+
+def virtual_problems_first(wiring: Wiring, virtual: bool) -> None:
+    """In virtual time, every end and program that needs real time, all at once."""
+    problems = virtual_problems(wiring) if virtual else []
+    if problems:
+        raise BenchError("\n".join(map(str, problems)))
+
+
+def speed_arg(text: str) -> float | str:
+    """``--speed``: ``max``, or virtual seconds per real second."""
+    return "max" if text == "max" else positive_float(text)
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -86,7 +103,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     devices = build_devices(wiring, world)
     timeline = parse_scenario(list(wiring.scenario), wiring.source, wiring.scenario_lines)
     check_bindings(timeline, world, sayers(wiring, devices), wiring.source,
-                   wiring.scenario_lines)
+                   wiring.scenario_lines, list(wiring.wires))
     print(f"{wiring.source}: ok: {len(wiring.wires)} wire(s), {len(wiring.emulators)} "
           f"emulator(s), {len(wiring.programs)} program(s)")
     return 0
@@ -225,7 +242,8 @@ def cmd_io(args: argparse.Namespace) -> int:
 
 def cmd_scenario(args: argparse.Namespace) -> int:
     from bench.experiment.run import main_scenario
-    return main_scenario(args.name, args.out, args.list, args.check, args.short)
+    return main_scenario(args.name, args.out, args.list, args.check, args.short,
+                         getattr(args, "out_dir", None))
 
 
 ROBOT_COMMANDS = ("stop", "restart", "sonar", "echo")
@@ -391,6 +409,12 @@ def build_parser() -> argparse.ArgumentParser:
                                       f"wiring's bench.run_dir, else ./{DEFAULT_RUN_DIR})")
     up.add_argument("--forever", action="store_true",
                     help="keep running after the wiring's goal (until Ctrl-C or --for)")
+    up.add_argument("--virtual", action="store_true",
+                    help="run on deterministic virtual time: every program in-process, "
+                         "--for in virtual seconds (docs/bench.md, Virtual time)")
+    up.add_argument("--speed", type=speed_arg, metavar="max|N",
+                    help="with --virtual: max (default, as fast as it runs) or N virtual "
+                         "seconds per real second")
     up.set_defaults(func=cmd_up)
 
     check = sub.add_parser("check", help="validate a wiring file")
@@ -451,9 +475,12 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--run-dir", default=DEFAULT_RUN_DIR, help=RUN_DIR_HELP)
     io.set_defaults(func=cmd_io)
 
-    sc = sub.add_parser("scenario", help="run a thesis experiment on the virtual rig")
+    sc = sub.add_parser("scenario", help="run a thesis experiment on the panel in virtual "
+                                         "time")
     sc.add_argument("name", nargs="?", help="a scenarios/ name or a file (default: all)")
     sc.add_argument("--out", default="run/scenarios", help="PNG + JSON go here")
+    sc.add_argument("--out-dir", help="keep each run's directory (captures, logs) as "
+                                      "OUT_DIR/NAME (default: a temporary one, removed)")
     sc.add_argument("--list", action="store_true", help="list the scenarios")
     sc.add_argument("--short", action="store_true", help="only the short ones")
     sc.add_argument("--check", action="store_true",

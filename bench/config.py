@@ -13,6 +13,9 @@ from core.line import LineSettings
 from core.numbers import Range
 
 ENDPOINT_KINDS = ("pty", "device", "url", "tcp-listen", "internal")
+#: The kinds that need the real clock: a real device, a URL, a TCP listener (a pty too,
+#: unless a hosted program is at it; in virtual time an unused pty end is left open)
+REAL_TIME_KINDS = ("device", "url", "tcp-listen")
 RESTART_POLICIES = ("never", "on-failure")
 
 
@@ -109,6 +112,8 @@ class ProgramSpec:
     env: Mapping[str, str] = field(default_factory=dict)
     cwd: str | None = None
     line: int = 0
+    in_process: bool = False  # hosted in the bench (bench.hosting); always in virtual time
+    start_after: float = 0.0  # s after the bench is up before the program starts
 
 
 #: A capture's size bound on a bench (``bench.capture_max_bytes``; 0: none).
@@ -141,3 +146,9 @@ class Wiring:
     scenario_lines: Mapping[str, int] = field(default_factory=dict)  # "scenario[0].at" -> line
     goal: Mapping[str, Any] = field(default_factory=dict)  # plain data (checked by bench.goal)
     goal_lines: Mapping[str, int] = field(default_factory=dict)
+    # an experiment's settings (scenarios/*.yaml), plain data (checked by bench.experiment.spec)
+    experiment: Mapping[str, Any] = field(default_factory=dict)
+    experiment_lines: Mapping[str, int] = field(default_factory=dict)
+    # the file the world: section comes from (a base wiring's, docs/wiring.md); "": source
+    world_source: str = ""
+    bases: tuple[str, ...] = ()  # the base wirings merged under this one, nearest first

@@ -297,9 +297,10 @@ class GoalWatcher:
             "obstacles": self.reports.obstacles, "rebounds": self.reports.rebounds,
             "contacts": self.contacts(),
             "arrivals": [{"t_s": t, "at": list(at)} for t, at in self.arrivals]}
+        moving = np.flatnonzero(travelled(xy) > 1.0) if len(xy) else np.array([], int)
+        out["moved_at_s"] = float(t[moving[0]]) if moving.size else None
         if self.spec.trail is not None and len(xy):
-            moving = np.flatnonzero(travelled(xy) > 1.0)  # from the moment it drives
-            if moving.size:
+            if moving.size:  # from the moment it drives
                 m = track_metrics(t[moving[0]:], xy[moving[0]:], self.spec.trail)
                 out.update(rms_xte_mm=m.rms_xte_mm, max_xte_mm=m.max_xte_mm)
         return as_dict(out)

@@ -16,6 +16,16 @@ the same byte stream give the same faults whatever the bursts' timing. Jitter is
 per burst. A dropped byte still occupies its line time: it was sent, the receiver missed it.
 While the lane is cut (``unplug``), bytes in and out are lost and counted.
 
+Silences (:meth:`Lane.take_runs`): the due bytes can also be handed over as *runs*, each a
+stretch of bytes that were back to back on the line, with the line time its first byte
+began (``start``) and its last byte was complete (``end``, its due time). The silence
+between two runs is ``next.start - previous.end``, whenever the relay woke up; a receiver
+that frames on silences (MODBUS RTU's t1.5 and t3.5) times them from these, not from when
+it was served. A dropped byte keeps its line time (the line was busy). With pacing off
+(``char_time = 0``) a byte has no duration: each burst is a run with ``start == end`` at
+its due time (its arrival, plus latency), so the silences are those between the sender's
+bursts as the bench read them, and a burst is never split.
+
 A fault change applies to every byte not yet delivered (:meth:`Lane.set_faults`): each
 queued burst is re-timed as if it had been sent under the new settings, its due time
 ``start + latency + u * jitter`` recomputed with its own jitter draw ``u`` (0 for a burst
@@ -28,7 +38,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -36,6 +46,20 @@ from bench.config import FaultSettings
 
 # Observer of each delivery: (now, due time of the first and of the last byte, count).
 DeliveryObserver = Callable[[float, float, float, int], None]
+
+
+class Run(NamedTuple):
+    """Bytes that were back to back on the line: the first began at ``start``, the last was
+    complete at ``end`` (line times, in the lane's ``now`` units)."""
+
+    data: bytes
+    start: float
+    end: float
+
+
+#: Seconds within which two runs' line times count as back to back (float rounding of
+#: latency-shifted due times; far below any character time).
+_BACK_TO_BACK = 1e-9
 
 
 @dataclass(slots=True)
@@ -168,39 +192,82 @@ class Lane:
         self.stats.collided += hit
         return hit
 
-    def next_due(self) -> float | None:
-        """When the next byte becomes deliverable, or None when nothing is pending."""
+    def next_due(self, batch: int = 1) -> float | None:
+        """When the next byte becomes deliverable, or None when nothing is pending.
+
+        ``batch`` > 1: when the next ``batch`` bytes are, or the burst's last byte if that
+        comes first (a receive FIFO's trigger level that never holds a burst's end)."""
         if not self._spans:
             return None
         span = self._spans[0]
-        return span.t0 + (span.sent + 1) * self.char_time
+        return span.t0 + min(span.sent + batch, len(span.data)) * self.char_time
 
     def take_due(self, now: float) -> bytes:
         """Every byte due by ``now``, after faults (may be empty if all were lost)."""
-        out = bytearray()
+        out: list[bytes] = []
+        c = self.char_time
+        spans, observer, f = self._spans, self.observer, self.faults
+        # runs once per delivery: without a fault to apply, the bytes go as they are
+        clean = f.flip <= 0 and f.drop <= 0 and now >= self.cut_until
+        while spans:
+            span = spans[0]
+            data, sent = span.data, span.sent
+            n_total = len(data)
+            if now < span.t0:  # not started (a stale wake-up for a burst re-timed later)
+                break
+            # Small epsilon: a timer firing at exactly the due time must deliver.
+            n_due = min(n_total, int((now - span.t0) / c + 1e-9)) if c > 0 else n_total
+            if n_due <= sent:
+                break
+            chunk = data if sent == 0 and n_due == n_total else data[sent:n_due]
+            if observer is not None:
+                observer(now, span.t0 + (sent + 1) * c, span.t0 + n_due * c, n_due - sent)
+            span.sent = n_due
+            self._pending -= n_due - sent
+            if clean:
+                self.stats.bytes_out += n_due - sent
+                out.append(chunk)
+            else:
+                out.append(self._apply_faults(now, chunk))
+            if n_due < n_total:
+                break
+            spans.popleft()
+        return b"".join(out)  # one chunk is returned as it is, not copied
+
+    def take_runs(self, now: float) -> list[Run]:
+        """The bytes :meth:`take_due` would hand over, cut where the line was silent, each
+        run with its line times (module docstring, Silences). Bytes lost to faults leave
+        their run shorter but its times unchanged; a run of which nothing is left is not
+        handed over."""
+        runs: list[Run] = []
         c = self.char_time
         while self._spans:
             span = self._spans[0]
             n_total = len(span.data)
-            if now < span.t0:  # not started (a stale wake-up for a burst re-timed later)
+            if now < span.t0:
                 n_due = 0
             elif c > 0:
-                # Small epsilon: a timer firing at exactly the due time must deliver.
-                n_due = min(n_total, int((now - span.t0) / c + 1e-9))
+                n_due = min(n_total, int((now - span.t0) / c + 1e-9))  # as in take_due
             else:
                 n_due = n_total
             if n_due <= span.sent:
                 break
             chunk = span.data[span.sent:n_due]
+            start, end = span.t0 + span.sent * c, span.t0 + n_due * c
             if self.observer is not None:
-                self.observer(now, span.t0 + (span.sent + 1) * c, span.t0 + n_due * c, len(chunk))
+                self.observer(now, start + c, end, len(chunk))
             span.sent = n_due
             self._pending -= len(chunk)
-            out += self._apply_faults(now, chunk)
+            data = self._apply_faults(now, chunk)
+            if runs and start <= runs[-1].end + _BACK_TO_BACK:
+                last = runs[-1]
+                runs[-1] = Run(last.data + data, last.start, end)
+            else:
+                runs.append(Run(data, start, end))
             if n_due < n_total:
                 break
             self._spans.popleft()
-        return bytes(out)
+        return [run for run in runs if run.data]
 
     def _apply_faults(self, now: float, chunk: bytes) -> bytes:
         if self.is_cut(now):

@@ -17,11 +17,12 @@ from __future__ import annotations
 import dataclasses
 import os
 import zlib
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
-from core.clock import LoopClock
 from bench.config import FAULT_RANGES, UNPLUG_RANGE, EmulatorSpec, FaultSettings, Wiring
 from bench.endpoints import KINDS, Endpoint, EndpointContext
+from bench.endpoints.program import OpenEndpoint, ProgramEndpoint
+from bench.hosting import HostedPrograms, hosting_problems, virtual_problems
 from core.errors import BenchError, ControlError, Problem
 from core.numbers import NumberError, Range
 from bench.scenario import (
@@ -42,9 +43,15 @@ from emulators.sensors import Sensors
 from emulators.world import World
 
 
+#: The scheduler's batch in virtual time: a burst is handed over whole when its last byte
+#: is complete, one delivery per write instead of one per byte (bench.scheduler.batch).
+WHOLE_BURSTS = 1 << 30
+
+
 def build_world(wiring: Wiring) -> World:
     """The shared world of a wiring (its ``world:`` section; the default room if empty)."""
-    return World.from_config(wiring.world, wiring.source, wiring.world_lines)
+    return World.from_config(wiring.world, wiring.world_source or wiring.source,
+                             wiring.world_lines)
 
 
 def device_seed(bench_seed: int, name: str) -> int:
@@ -115,9 +122,12 @@ def checked_faults(changes: dict[str, Any]) -> dict[str, float]:
 
 
 class Panel:
-    def __init__(self, wiring: Wiring, run_dir: str, clock: LoopClock,
+    def __init__(self, wiring: Wiring, run_dir: str, clock: Any,
                  report: Callable[[str], None] = print, world: Any = None,
-                 files: SafeDir | None = None) -> None:
+                 files: SafeDir | None = None, hosted: Iterable[str] = ()) -> None:
+        """``clock``: :class:`~core.clock.LoopClock` (real time) or
+        :class:`~core.clock.VirtualClock`; ``hosted``: the programs of the wiring to run
+        in-process (:mod:`bench.hosting`; on a virtual clock, every program must be)."""
         self.wiring = wiring
         self.run_dir = os.path.abspath(run_dir)
         # the run directory held open (bench.safefiles); the runner lends its own, locked
@@ -128,12 +138,23 @@ class Panel:
         self.report = report
         self.world = world
         self.scheduler = Scheduler(clock)
+        if self.virtual:  # whole bursts, each at its last byte's time (docs/bench.md)
+            self.scheduler.coalesce(batch=WHOLE_BURSTS)
         self.simulation: Simulation | None = None
         self.scenario: ScenarioRunner | None = None
         self.wires: dict[str, Wire] = {}
         self.devices: dict[str, Any] = {}
         self._opened: list[Endpoint] = []
         self._captures: list[Capture] = []
+        self.hosted_names = list(hosted)
+        self.hosting: HostedPrograms | None = None
+        self._program_ends: dict[str, ProgramEndpoint] = {}
+        self._logs: SafeDir | None = None
+
+    @property
+    def virtual(self) -> bool:
+        """Whether the panel runs on a virtual clock (no real I/O at all)."""
+        return not getattr(self.clock, "real_time", False)
 
     @property
     def ports(self) -> dict[str, str]:
@@ -142,11 +163,20 @@ class Panel:
                 for ep in w.endpoints.values()}
 
     async def start(self) -> None:
+        problems = virtual_problems(self.wiring) if self.virtual else \
+            hosting_problems(self.wiring, self.hosted_names)
+        if problems:
+            raise BenchError(str(problems[0]))
         if self.files is None:
             self.files = SafeDir.open(self.run_dir, mode=self.wiring.bench.file_mode)
         for sub in ("ports", "logs"):  # made (or checked) now; written by others
             self.files.sub(sub).close()
         self._capture_dir = self.files.sub("capture")
+        names = [*self.wiring.programs] if self.virtual else self.hosted_names
+        if names:
+            self._logs = self.files.sub("logs")
+            self.hosting = HostedPrograms(self.wiring, names, self.clock, self.run_dir,
+                                          self._logs, self.report)
         if self.world is None:
             self.world = build_world(self.wiring)
         try:
@@ -173,8 +203,28 @@ class Panel:
             self.simulation.start()
         if timeline.events:
             self.scenario = ScenarioRunner(timeline, self.world, self.clock, self.sayers(),
-                                           self.report)
+                                           self.report, self)
             self.scenario.start()
+        if self.hosting is not None:
+            try:
+                self.hosting.build(self._program_ends)
+            except BaseException:
+                self.stop()
+                raise
+            self.hosting.start()
+
+    def stop_programs(self) -> None:
+        """Stop the hosted programs (each as on SIGTERM); the wires run on."""
+        if self.hosting is not None:
+            self.hosting.stop()
+
+    def program_status(self) -> dict[str, Any]:
+        return self.hosting.status() if self.hosting is not None else {}
+
+    @property
+    def programs(self) -> dict[str, Any]:
+        """The hosted programs by name (each with its sans-I/O ``core``)."""
+        return dict(self.hosting.programs) if self.hosting is not None else {}
 
     def sayers(self) -> dict[str, Any]:
         """Emulators that can say a scenario's ``say`` commands, by emulator name."""
@@ -184,7 +234,8 @@ class Panel:
         """The wiring's scenario, checked against the world and the voice emulators."""
         w = self.wiring
         timeline = parse_scenario(list(w.scenario), w.source, w.scenario_lines)
-        check_bindings(timeline, self.world, self.sayers(), w.source, w.scenario_lines)
+        check_bindings(timeline, self.world, self.sayers(), w.source, w.scenario_lines,
+                       list(w.wires))
         return timeline
 
     async def _start_wire(self, spec) -> None:
@@ -195,13 +246,15 @@ class Panel:
             wire.on_data(ep, data)  # type: ignore[union-attr]
 
         ctx = EndpointContext(self.clock, self.run_dir, on_data, self.report, self.devices)
+        hosted = self.hosting.ends() if self.hosting is not None else {}
         for end in spec.ends:
-            endpoints[end.name] = KINDS[end.kind](end, spec, ctx)
+            endpoints[end.name] = self._endpoint(end, spec, ctx, hosted.get(end.ref))
         assert self._capture_dir is not None  # made by start()
         capture = Capture(self._capture_dir, f"{spec.name}.jsonl",
                           {"wire": spec.name, "protocol": spec.protocol,
                            "line": str(spec.line_settings), "pacing": spec.pacing,
-                           "ends": {e.name: e.kind for e in spec.ends}}, self.clock,
+                           "ends": {name: ep.kind for name, ep in endpoints.items()}},
+                          self.clock,
                           self.wiring.bench.capture_max_bytes, self.report)
         self._captures.append(capture)
         wire = Wire(spec, endpoints, self.scheduler, capture, self.wiring.bench.seed,
@@ -210,6 +263,18 @@ class Panel:
         for ep in endpoints.values():
             await ep.open()
             self._opened.append(ep)
+
+    def _endpoint(self, end: Any, spec: Any, ctx: EndpointContext,
+                  program: str | None) -> Endpoint:
+        """The endpoint of ``end``: a hosted program's, an open end (a pty in virtual
+        time), or the kind the wiring names."""
+        if program is not None:
+            ep = ProgramEndpoint(end, spec, ctx, program=program)
+            self._program_ends[end.ref] = ep
+            return ep
+        if self.virtual and end.kind == "pty":
+            return OpenEndpoint(end, spec, ctx)
+        return KINDS[end.kind](end, spec, ctx)
 
     def wire(self, name: str) -> Wire:
         try:
@@ -227,6 +292,10 @@ class Panel:
         wire.set_faults(faults)
         self.report(f"{name}: faults now {faults}")
         return faults
+
+    def faults_of(self, name: str) -> FaultSettings:
+        """Wire ``name``'s fault settings now."""
+        return self.wire(name).faults
 
     def unplug(self, name: str, seconds: Any) -> None:
         """Cut wire ``name`` for ``seconds`` (:data:`UNPLUG_RANGE`; 0 ends a cut now)."""
@@ -257,6 +326,8 @@ class Panel:
         return {ref: dict(getattr(d, "stats", {})) for ref, d in self.devices.items()}
 
     def stop(self) -> None:
+        if self.hosting is not None:
+            self.hosting.stop()  # first: the kinematic MCU's last words stop the robot
         if self.scenario is not None:
             self.scenario.stop()
         if self.simulation is not None:
@@ -274,6 +345,9 @@ class Panel:
         if self._capture_dir is not None:
             self._capture_dir.close()
             self._capture_dir = None
+        if self._logs is not None:
+            self._logs.close()
+            self._logs = None
         if self._own_files and self.files is not None:
             self.files.close()
             self.files = None

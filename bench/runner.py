@@ -16,18 +16,22 @@ import json
 import os
 import signal
 import sys
-from typing import Callable, TextIO
+from typing import Any, Callable, TextIO
 
-from core.clock import LoopClock
+from core.clock import LoopClock, VirtualClock
 from bench.config import Wiring
 from bench.control import SOCKET_NAME, ControlServer
 from core.errors import BenchError
 from bench.goal import GoalWatcher, check_goal
+from bench.hosting import hosted_names
 from bench.panel import Panel, build_world
 from bench.safefiles import SafeDir
 from bench.supervisor import Supervisor, kill_stale_groups
 
 STATE_FILE = "bench.json"
+#: Seconds the wires run on after the hosted programs stop, so that what they sent last
+#: (the kinematic MCU's stop) is delivered
+PROGRAM_SETTLE = 0.2
 #: What a run leaves in its run directory for the user, removed when the next one starts
 #: so that nothing of an older run can be taken for this one's.
 ARTEFACTS = ("summary.json", "trajectory.png")
@@ -45,11 +49,49 @@ def ports_table(panel: Panel) -> list[str]:
     return [f"{r[0]:<{widths[0]}}  {r[1]:<{widths[1]}}  {r[2]}" for r in rows]
 
 
+#: Virtual seconds run between two looks at the real world (Ctrl-C, the control socket,
+#: the pace of ``--speed N``). The slices are the same every run, so is what they run.
+SLICE = 0.05
+
+
+class VirtualDriver:
+    """Runs a :class:`~core.clock.VirtualClock` from the event loop: slice after slice as
+    fast as the CPU allows (``speed`` None), or ``speed`` virtual seconds per real second
+    (paced on the loop's clock)."""
+
+    def __init__(self, clock: VirtualClock, real: LoopClock, speed: float | None) -> None:
+        self.clock, self.real, self.speed = clock, real, speed
+
+    async def run(self, stop: asyncio.Event, until: float | None) -> None:
+        v0, r0 = self.clock.now(), self.real.now()
+        while not stop.is_set():
+            target = self.clock.now() + SLICE
+            if until is not None:
+                target = min(target, until)
+            self.clock.run_until(target)
+            if until is not None and self.clock.now() >= until:
+                return
+            if self.speed is None:
+                await asyncio.sleep(0)
+            else:
+                ahead = (self.clock.now() - v0) / self.speed - (self.real.now() - r0)
+                await asyncio.sleep(max(0.0, ahead))
+
+    def settle(self, seconds: float) -> None:
+        """Let ``seconds`` more pass (the programs' last bytes reach their devices)."""
+        self.clock.run_until(self.clock.now() + seconds)
+
+
 async def run_bench(wiring: Wiring, run_dir: str, duration: float | None = None,
-                    out: TextIO = sys.stdout, forever: bool = False) -> int:
+                    out: TextIO = sys.stdout, forever: bool = False, virtual: bool = False,
+                    speed: float | None = None) -> int:
     """Run until Ctrl-C/SIGTERM, ``duration``, or the wiring's goal (unless ``forever``).
-    Exit status: 0, or 1 when a goal was set and not reached."""
-    clock = LoopClock()
+    ``virtual``: on a :class:`~core.clock.VirtualClock` (every program hosted, deterministic;
+    ``duration`` in virtual seconds; ``speed`` virtual seconds per real second, None: as
+    fast as possible). Exit status: 0, or 1 when a goal was set and not reached."""
+    real = LoopClock()
+    clock: Any = VirtualClock() if virtual else real
+    driver = VirtualDriver(clock, real, speed) if virtual else None
     t0 = clock.now()
 
     def report(message: str) -> None:
@@ -62,17 +104,18 @@ async def run_bench(wiring: Wiring, run_dir: str, duration: float | None = None,
             files.sub("logs") as logs:
         await end_previous_bench(files, report)
         remove_artefacts(files)
-        return await _run(wiring, files, logs, clock, report, duration, out, forever)
+        return await _run(wiring, files, logs, clock, report, duration, out, forever, driver)
 
 
-async def _run(wiring: Wiring, files: SafeDir, logs: SafeDir, clock: LoopClock,
+async def _run(wiring: Wiring, files: SafeDir, logs: SafeDir, clock: Any,
                report: Callable[[str], None], duration: float | None, out: TextIO,
-               forever: bool) -> int:
+               forever: bool, driver: VirtualDriver | None) -> int:
     """:func:`run_bench` in its locked run directory ``files``."""
     run_dir = files.path
     world = build_world(wiring)
     goal = check_goal(wiring, world)
-    panel = Panel(wiring, run_dir, clock, report, world, files=files)
+    panel = Panel(wiring, run_dir, clock, report, world, files=files,
+                  hosted=hosted_names(wiring, driver is not None))
     await panel.start()
     control: ControlServer | None = None
     supervisor: Supervisor | None = None
@@ -116,11 +159,13 @@ async def _run(wiring: Wiring, files: SafeDir, logs: SafeDir, clock: LoopClock,
             raise BenchError(f"cannot write {state_path}: {e.strerror}") from None
         out.write("\n".join(ports_table(panel)) + "\n")
         out.flush()
-        supervisor = Supervisor(wiring.programs, panel.ports, run_dir,
-                                os.path.dirname(os.path.abspath(wiring.source)), clock,
-                                report, wiring.bench.grace, logs)
+        processes = {n: p for n, p in wiring.programs.items() if n not in panel.programs}
+        supervisor = Supervisor(processes, panel.ports, run_dir,
+                                os.path.dirname(os.path.abspath(wiring.source)),
+                                driver.real if driver else clock, report,
+                                wiring.bench.grace, logs)
         supervisor.on_start = record_programs
-        control.extra_status = supervisor.status
+        control.extra_status = lambda: {**supervisor.status(), **panel.program_status()}
         await supervisor.start()
         if goal is not None:
             watcher = GoalWatcher(goal, panel, clock, report, run_dir, forever)
@@ -129,12 +174,18 @@ async def _run(wiring: Wiring, files: SafeDir, logs: SafeDir, clock: LoopClock,
             watcher.start()
         ends = ("for {:g} s".format(duration) if duration is not None else
                 "until the goal or Ctrl-C" if watcher and not forever else "Ctrl-C to stop")
-        report(f"bench up: {len(panel.wires)} wire(s), {len(wiring.programs)} program(s); "
-               + ends)
-        try:
-            await asyncio.wait_for(stop.wait(), duration)
-        except asyncio.TimeoutError:
-            pass
+        report(f"bench up: {len(panel.wires)} wire(s), {len(wiring.programs)} program(s)"
+               + (f" ({len(panel.programs)} in-process)" if panel.programs else "")
+               + ("; virtual time" + (f" at {driver.speed:g}x" if driver.speed else
+                                      ", as fast as it runs") if driver else "")
+               + "; " + ends)
+        if driver is not None:
+            await driver.run(stop, None if duration is None else clock.now() + duration)
+        else:
+            try:
+                await asyncio.wait_for(stop.wait(), duration)
+            except asyncio.TimeoutError:
+                pass
         report("stopping")
         if watcher is not None:
             watcher.stop()
@@ -146,6 +197,12 @@ async def _run(wiring: Wiring, files: SafeDir, logs: SafeDir, clock: LoopClock,
             loop.remove_signal_handler(sig)
         if supervisor is not None:
             await supervisor.stop()
+        if panel.programs:
+            panel.stop_programs()  # their last bytes (the robot's stop) still on the wires
+            if driver is not None:
+                driver.settle(PROGRAM_SETTLE)
+            else:
+                await asyncio.sleep(PROGRAM_SETTLE)
         if control is not None:
             await control.stop()
         panel.stop()

@@ -7,6 +7,8 @@ the bench started) doing exactly one thing::
       - {at: 2.0, set: doorbell, value: 1, for: 0.3}    # world.signals; a pulse with 'for'
       - {at: 10.0, walk: visitor, to: [3000, 0], speed: 800}  # a person walks from here
       - {at: 30.0, say: STOP}                           # the voice emulator(s) say it
+      - {at: 40.0, fault: base, unplug: 3}              # a wire cut for 3 s
+      - {at: 50.0, fault: radio, drop: 0.2, for: 10}    # a wire's faults, for a while
 
 Three layers, each testable alone:
 
@@ -28,15 +30,19 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+from bench.config import FAULT_RANGES, UNPLUG_RANGE
 from core.errors import Problem, ProblemsError
+from core.numbers import NumberError
 from core.numbers import Range
-from emulators.world import COORD_LIMIT, Person, World, _describe
+from core.checks import COORD_LIMIT, describe as _describe
+from emulators.world import Person, World
 
-ACTIONS = ("set", "walk", "say")
+ACTIONS = ("set", "walk", "say", "fault")
 EVENT_FIELDS: Mapping[str, tuple[str, ...]] = {
     "set": ("at", "set", "value", "for"),
     "walk": ("at", "walk", "to", "speed"),
     "say": ("at", "say", "voice"),
+    "fault": ("at", "fault", "unplug", *FAULT_RANGES, "for"),
 }
 MAX_SPEED = 10000.0  # mm/s, as for world people
 MAX_TIME = 30 * 86400.0  # s: the latest event and the longest pulse (prabench up --for's most)
@@ -98,6 +104,8 @@ class Event:
     to: tuple[Point, ...] = ()  # walk: the route from where the person is
     speed: float | None = None  # walk: mm/s (None: the person's own)
     voice: str | None = None  # say: one voice emulator (None: all of them)
+    faults: tuple[tuple[str, float], ...] = ()  # fault: the settings it changes
+    unplug: float | None = None  # fault: seconds the wire is cut
     line: int | None = None
 
     @property
@@ -125,7 +133,7 @@ class Timeline:
     def __post_init__(self) -> None:
         acts = [Action(e.at, e.action, e) for e in self.events]
         acts += [Action(e.at + e.duration, "restore", e) for e in self.events
-                 if e.action == "set" and e.duration is not None]
+                 if e.action in ("set", "fault") and e.duration is not None]
         # stable: same-time actions keep list order; a pulse's end never precedes its start
         self.actions = sorted(acts, key=lambda a: a.at)
 
@@ -182,7 +190,7 @@ def _event(ck: _Checker, i: int, item: Any) -> Event | None:
         return None
     actions = [a for a in ACTIONS if a in item]
     if len(actions) != 1:
-        ck.err(path, "expected exactly one of: set, walk, say" + (
+        ck.err(path, "expected exactly one of: set, walk, say, fault" + (
             f"; got {', '.join(actions)}" if actions else ""))
         return None
     action = actions[0]
@@ -238,6 +246,9 @@ def _event(ck: _Checker, i: int, item: Any) -> Event | None:
                 ok = False
             else:
                 fields["speed"] = float(s)
+    elif action == "fault":
+        target = _name(ck, item["fault"], f"{path}.fault", "a wire name")
+        ok = _fault_fields(ck, item, path, fields) and ok
     else:
         target = item["say"]
         if not isinstance(target, str) or not _SAY_RE.fullmatch(target):
@@ -251,6 +262,42 @@ def _event(ck: _Checker, i: int, item: Any) -> Event | None:
     if not ok or target is None:
         return None
     return Event(i, float(at), action, target, line=ck.line(path), **fields)
+
+
+def _fault_fields(ck: _Checker, item: Mapping[str, Any], path: str,
+                  fields: dict[str, Any]) -> bool:
+    """A ``fault`` event's settings (bench.config.FAULT_RANGES), or its ``unplug``."""
+    ok = True
+    changes = []
+    for key, rule in (("unplug", UNPLUG_RANGE), *FAULT_RANGES.items()):
+        if key not in item:
+            continue
+        try:
+            value = float(rule.check(item[key]))
+        except NumberError as e:
+            ck.err(f"{path}.{key}", e.refusal(_describe(item[key])))
+            ok = False
+            continue
+        if key == "unplug":
+            fields["unplug"] = value
+        else:
+            changes.append((key, value))
+    fields["faults"] = tuple(changes)
+    if ok and ("unplug" in item) == bool(changes):
+        ck.err(path, "a 'fault' event sets either 'unplug' (seconds) or some of: "
+                     f"{', '.join(FAULT_RANGES)}")
+        ok = False
+    if "for" in item:
+        if "unplug" in item:
+            ck.err(f"{path}.for", "an unplug has its own length; 'for' is for fault settings")
+            ok = False
+        elif not DURATION.takes(item["for"]):
+            ck.err(f"{path}.for", f"expected a duration in seconds > 0, got "
+                                  f"{_describe(item['for'])}")
+            ok = False
+        else:
+            fields["duration"] = float(item["for"])
+    return ok
 
 
 def parse_scenario(data: Any, source: str = "scenario",
@@ -268,12 +315,17 @@ def parse_scenario(data: Any, source: str = "scenario",
 
 
 def check_bindings(timeline: Timeline, world: World, sayers: Mapping[str, Any],
-                   source: str = "scenario", lines: Mapping[str, int] | None = None) -> None:
-    """Names the events use must exist: people in the world, voice emulators for 'say'."""
+                   source: str = "scenario", lines: Mapping[str, int] | None = None,
+                   wires: Sequence[str] | None = None) -> None:
+    """Names the events use must exist: people in the world, voice emulators for 'say',
+    wires for 'fault' (when ``wires`` is given)."""
     ck = _Checker(source, lines or {})
     people = [p.name for p in world.people]
     for e in timeline.events:
-        if e.action == "walk" and e.target not in people:
+        if e.action == "fault" and wires is not None and e.target not in wires:
+            ck.err(f"{e.path}.fault", f"no wire named {e.target!r} "
+                                      f"(wires: {', '.join(wires) or 'none'})")
+        elif e.action == "walk" and e.target not in people:
             ck.err(f"{e.path}.walk", f"no person named {e.target!r} in the world "
                                      f"(people: {', '.join(people) or 'none'})")
         elif e.action == "say" and e.voice is not None and e.voice not in sayers:
@@ -324,6 +376,16 @@ class Sayer(Protocol):
     def say(self, command: str) -> None: ...
 
 
+class FaultPanel(Protocol):
+    """Where ``fault`` events go (:class:`bench.panel.Panel`)."""
+
+    def set_faults(self, name: str, **changes: Any) -> Any: ...
+
+    def unplug(self, name: str, seconds: Any) -> None: ...
+
+    def faults_of(self, name: str) -> Any: ...
+
+
 _UNSET = object()
 
 
@@ -332,10 +394,12 @@ class ScenarioRunner:
 
     def __init__(self, timeline: Timeline, world: World, clock: Any,
                  sayers: Mapping[str, Sayer] | None = None,
-                 report: Callable[[str], None] | None = None) -> None:
+                 report: Callable[[str], None] | None = None,
+                 panel: FaultPanel | None = None) -> None:
         self.timeline = timeline
         self.world = world
         self.sayers = dict(sayers or {})
+        self.panel = panel
         self._clock = clock
         self._report = report or (lambda message: None)
         self._timer: Any = None
@@ -371,6 +435,16 @@ class ScenarioRunner:
             signals[e.target] = e.value
             self._report(f"scenario: {e.target} = {e.value!r}"
                          + (f" for {e.duration:g} s" if e.duration is not None else ""))
+        elif action.kind == "fault":
+            assert self.panel is not None  # check_bindings: a wiring's wires
+            if e.unplug is not None:
+                self.panel.unplug(e.target, e.unplug)
+            else:
+                before = self.panel.faults_of(e.target)
+                self._saved[e.index] = {k: getattr(before, k) for k, _ in e.faults}
+                self.panel.set_faults(e.target, **dict(e.faults))
+        elif action.kind == "restore" and e.action == "fault":
+            self.panel.set_faults(e.target, **self._saved.pop(e.index))  # type: ignore[union-attr]
         elif action.kind == "restore":
             old = self._saved.pop(e.index, _UNSET)
             if old is _UNSET:

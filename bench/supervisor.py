@@ -133,6 +133,8 @@ class Supervisor:
     async def _watch(self, state: ProgramState) -> None:
         spec = state.spec
         backoff = spec.backoff_initial
+        if spec.start_after > 0:
+            await self._clock.sleep(spec.start_after)
         while not self._stopping:
             try:
                 await self._spawn(state)

@@ -8,7 +8,10 @@ and the wall-clock time at which the capture began). Then one line per burst::
 ``t`` is the bench's monotonic clock at the moment the bench read the burst from the
 sending end. While drop or flip faults are active, deliveries are recorded as well, with
 ``"to"`` instead of ``"from"``, so a capture shows what each end really received.
-Lines are buffered and flushed every 100 ms, so ``prabench sniff`` can follow them live.
+Lines are gathered in memory and written out ``FLUSH_EVERY`` (100 ms) after the first of
+them, in one write (at once past ``WRITE_AT`` characters), and on close, so ``prabench
+sniff`` can follow them live; a bench that is killed loses at most the last 100 ms of its
+capture. An idle capture costs nothing: no timer runs while nothing waits to be written.
 
 A capture holds at most ``max_bytes`` (``bench.capture_max_bytes``; 0: no bound). A burst
 that would take it past that is not recorded: the capture ends with one line saying so,
@@ -27,6 +30,9 @@ from core.clock import LoopClock, Timer
 from bench.safefiles import SafeDir
 
 FLUSH_EVERY = 0.1
+#: Characters gathered that are written out at once, without waiting for the timer (a fast
+#: unpaced wire), so a capture never holds much more than this in memory.
+WRITE_AT = 1 << 16
 #: Room kept for the closing ``truncated`` line, so a bounded capture never grows past
 #: its bound (the line is about 70 bytes).
 TRAILER_ROOM = 160
@@ -48,11 +54,13 @@ class Capture:
         first = json.dumps({"capture": 1, **header,
                             "t0": clock.now(), "wall": clock.wall()}) + "\n"
         self._file.write(first)
+        self._file.flush()  # the header at once: a reader learns the protocol and ``t0``
         # what the bursts may still take (ASCII: characters are bytes)
         self._room = max_bytes - len(first) - TRAILER_ROOM if max_bytes else math.inf
         self.truncated = False
-        self._dirty = True
-        self._timer: Timer | None = clock.call_later(FLUSH_EVERY, self._tick)
+        self._lines: list[str] = []  # recorded, not yet written
+        self._gathered = 0  # their length
+        self._timer: Timer | None = None  # set while lines wait to be written
 
     def record(self, t: float, data: bytes, *, sender: str | None = None,
                receiver: str | None = None) -> None:
@@ -65,34 +73,47 @@ class Capture:
         if self._room < 0:
             self._truncate(t)
             return
-        self._file.write(line)
-        self._dirty = True
+        self._lines.append(line)
+        self._gathered += len(line)
+        if self._gathered >= WRITE_AT:
+            self._write_out()
+        elif self._timer is None:
+            self._timer = self._clock.call_later(FLUSH_EVERY, self._tick)
+
+    def _write_out(self) -> None:
+        """What was recorded, to the file (one write of all the lines, then a flush)."""
+        assert self._file is not None
+        if self._lines:
+            self._file.write("".join(self._lines))
+            self._lines.clear()
+            self._gathered = 0
+        self._file.flush()
 
     def _truncate(self, t: float) -> None:
         """The bound is reached: the closing line, and nothing recorded from now on."""
         assert self._file is not None
         self.truncated = True
-        self._file.write(json.dumps({"truncated": True, "t": round(t, 6),
-                                     "max_bytes": self._max_bytes},
-                                    separators=(",", ":")) + "\n")
-        self._file.flush()
+        self._lines.append(json.dumps({"truncated": True, "t": round(t, 6),
+                                       "max_bytes": self._max_bytes},
+                                      separators=(",", ":")) + "\n")
+        self._write_out()
         if self._on_truncated is not None:
             self._on_truncated(f"{self.path}: capture limit of {self._max_bytes} bytes "
                                "reached (bench.capture_max_bytes); later bursts are not "
                                "recorded, the wire carries on")
 
     def _tick(self) -> None:
-        if self._file is None:
-            return
-        if self._dirty:
-            self._file.flush()
-            self._dirty = False
-        self._timer = self._clock.call_later(FLUSH_EVERY, self._tick)
+        self._timer = None
+        if self._file is not None:
+            self._write_out()
 
     def close(self) -> None:
         if self._timer is not None:
             self._timer.cancel()
             self._timer = None
         if self._file is not None:
-            self._file.close()
-            self._file = None
+            try:
+                self._write_out()
+            finally:
+                self._file.close()
+                self._file = None

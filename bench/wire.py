@@ -49,17 +49,30 @@ class _LaneService:
     src: Endpoint
     dst: Endpoint
 
-    def next_due(self) -> float | None:
-        return self.lane.next_due()
+    @property
+    def exact(self) -> bool:
+        """An unpaced lane: served as soon as due, never coalesced (bench.scheduler)."""
+        return self.lane.char_time <= 0
 
-    def serve(self, now: float) -> None:
-        data = self.lane.take_due(now)
-        if data:
+    def next_due(self) -> float | None:
+        return self.lane.next_due(self.wire._scheduler.batch)  # coalescing: bench.scheduler
+
+    def serve(self, now: float) -> float | None:
+        """Deliver what is due by ``now``; when to come back (:meth:`next_due`)."""
+        if self.dst.line_times:
+            # an end that frames on silences: each run of back-to-back bytes with the line
+            # times of its first and last byte (Lane.take_runs), via its write_run
+            for data, start, end in self.lane.take_runs(now):
+                self.dst.write_run(data, start, end)  # type: ignore[attr-defined]
+                if self.wire.recording_deliveries:
+                    self.wire.capture.record(now, data, receiver=self.dst.name)
+        elif data := self.lane.take_due(now):
             self.dst.write(data)
             if self.wire.recording_deliveries:
                 self.wire.capture.record(now, data, receiver=self.dst.name)
-        if self.lane.pending < LOW_WATER:
+        if self.wire._paused and self.lane.pending < LOW_WATER:
             self.wire.maybe_resume(self.src)
+        return self.lane.next_due(self.wire._scheduler.batch)
 
 
 def lane_seed(seed: int, wire: str, src: str, dst: str) -> int:
@@ -86,6 +99,9 @@ class Wire:
                                 seed=lane_seed(seed, spec.name, src.name, dst.name),
                                 faults=spec.faults, data_bits=spec.line_settings.bytesize)
                     self._lanes[src.name].append(_LaneService(self, lane, src, dst))
+                    incoming = getattr(dst, "lanes_in", None)
+                    if incoming is not None:  # an end that asks what is on its way to it
+                        incoming.append(lane)
         self._paused: set[str] = set()
         # Shared-medium collisions: when each member's transmissions are on the air.
         self._char_time = char_time
@@ -186,7 +202,7 @@ class Wire:
         """The settings ``ep``'s UART really uses; notes when they differ from the wire's."""
         wire_line = self.spec.line_settings
         seen = ep.line_settings()
-        if seen is None or seen == wire_line:
+        if seen is None or seen is wire_line or seen == wire_line:
             if self._mismatch_state[ep.name]:
                 self._mismatch_state[ep.name] = ()
                 self._report(f"{self.spec.name}.{ep.name}: line settings match the wire again")

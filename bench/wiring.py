@@ -100,11 +100,24 @@ class _Ctx:
 
     def err(self, where: Node | int, path: str, message: str) -> None:
         line = where if isinstance(where, int) else _line(where)
-        self.problems.append(Problem(self.source, line, path or "(document)", message))
+        source = getattr(line, "source", None) or self.source  # a base wiring's node
+        self.problems.append(Problem(source, int(line), path or "(document)", message))
+
+
+class _Line(int):
+    """A line number that knows its file: a node merged from a base wiring."""
+
+    source: str | None = None
 
 
 def _line(node: Node) -> int:
-    return node.start_mark.line + 1 if node.start_mark else 1
+    n = node.start_mark.line + 1 if node.start_mark else 1
+    source = getattr(node, "bench_source", None)
+    if source is None:
+        return n
+    line = _Line(n)
+    line.source = source
+    return line
 
 
 def _join(path: str, name: str) -> str:
@@ -484,6 +497,10 @@ PROGRAM_FIELDS = {
     "backoff": _Field(_table(BACKOFF_FIELDS), None, "delays between restarts"),
     "env": _Field(_env, [], "extra environment variables"),
     "cwd": _Field(_optional(_text), None, "working directory, relative to the wiring file"),
+    "in_process": _Field(_boolean, _dflt(ProgramSpec, "in_process"),
+                         "run a project program hosted in the bench (always in virtual time)"),
+    "start_after": _Field(_number(0, MAX_BACKOFF), _dflt(ProgramSpec, "start_after"),
+                          "s after the bench is up before the program starts"),
 }
 TOP_FIELDS = {
     "bench": _Field(_table(BENCH_FIELDS), None, "bench-wide settings"),
@@ -493,7 +510,12 @@ TOP_FIELDS = {
     "world": _Field(_data_map, {}, "shared world data, passed through"),
     "scenario": _Field(_data_list, [], "timed events, passed through (bench.scenario)"),
     "goal": _Field(_data_map, {}, "when a run has succeeded, passed through (bench.goal)"),
+    "experiment": _Field(_data_map, {}, "an experiment's settings (scenarios/*.yaml), passed "
+                                        "through (bench.experiment.spec)"),
 }
+#: The top-level key naming a base wiring this one overlays (docs/wiring.md, Base wirings)
+BASE_KEY = "base"
+MAX_BASES = 8  # a chain of bases deeper than this is refused (and so is a cycle)
 
 
 # --- Building the config objects, with the checks that span entries. ---
@@ -609,8 +631,16 @@ def _build_programs(ctx: _Ctx, gots: Mapping[str, _Got],
         if initial > most and not (g["backoff"] and g["backoff"].bad):
             ctx.err(g.nodes["backoff"], f"programs.{name}.backoff",
                     f"initial ({initial}) must not exceed max ({most})")
+        cwd = g["cwd"]
+        origin = getattr(g.nodes.get("cmd"), "bench_source", None)
+        if origin is not None:  # a base's command runs in the base's folder
+            folder = os.path.relpath(os.path.dirname(os.path.abspath(origin)),
+                                     os.path.dirname(os.path.abspath(ctx.source)))
+            if folder != ".":
+                cwd = os.path.normpath(os.path.join(folder, cwd or ""))
         out[name] = ProgramSpec(name, tuple(a for a, _, _ in cmd), g["restart"], initial, most,
-                                {k: v for k, v, _, _ in env}, g["cwd"], g.line)
+                                {k: v for k, v, _, _ in env}, cwd, g.line,
+                                g["in_process"], g["start_after"])
     return out
 
 
@@ -634,6 +664,11 @@ def parse_wiring(text: str, source: str = "wiring.yaml", *,
     ctx = _Ctx(source, emulator_kinds, protocols)
     root = _compose(ctx, text)
     root = ScalarNode(_NULL, "") if root is None else root  # an empty file: empty mapping
+    bases: list[str] = []
+    if root is not _BAD:
+        root = _with_bases(ctx, root, source, [os.path.abspath(source)], bases)
+    if root is _BAD:
+        raise WiringError(ctx.problems)
     top = None if root is _BAD else _read_table(ctx, root, "", TOP_FIELDS, _line(root),
                                                 "section")
     if top is not None:
@@ -645,11 +680,102 @@ def parse_wiring(text: str, source: str = "wiring.yaml", *,
                         else {}, tuple(top["scenario"]),
                         yaml_lines(top.nodes["scenario"], "scenario")
                         if "scenario" in top.nodes else {}, top["goal"],
-                        yaml_lines(top.nodes["goal"], "goal") if "goal" in top.nodes else {})
+                        yaml_lines(top.nodes["goal"], "goal") if "goal" in top.nodes else {},
+                        top["experiment"], yaml_lines(top.nodes["experiment"], "experiment")
+                        if "experiment" in top.nodes else {},
+                        getattr(top.nodes.get("world"), "bench_source", None) or "",
+                        tuple(bases))
     if ctx.problems or top is None:
         problems = list(dict.fromkeys(ctx.problems))  # an aliased node may report twice
         raise WiringError(sorted(problems, key=lambda p: p.line))
     return wiring
+
+
+def _stamp(node: Node, source: str) -> None:
+    """Mark every node of a base's tree with its file (for ``file:line`` problems)."""
+    stack, seen = [node], set()
+    while stack:
+        n = stack.pop()
+        if id(n) in seen:
+            continue
+        seen.add(id(n))
+        n.bench_source = source  # type: ignore[attr-defined]
+        if isinstance(n, MappingNode):
+            stack.extend(x for pair in n.value for x in pair)
+        elif isinstance(n, SequenceNode):
+            stack.extend(n.value)
+
+
+def _merge(base: Node, over: Node) -> Node:
+    """``over`` laid on ``base``: mappings key by key (recursively; a key set to null in
+    ``over`` removes it), anything else (lists, scalars) replaced by ``over``'s."""
+    if not (isinstance(base, MappingNode) and isinstance(over, MappingNode)
+            and base.tag == over.tag == _MAP):
+        return over
+    mine: dict[str, tuple[Node, Node]] = {}
+    rest: list[tuple[Node, Node]] = []  # duplicates, merge keys...: left for _entries
+    for key, value in over.value:
+        if isinstance(key, ScalarNode) and key.tag != _MERGE and key.value not in mine:
+            mine[key.value] = (key, value)
+        else:
+            rest.append((key, value))
+    pairs = []
+    for key, value in base.value:
+        if isinstance(key, ScalarNode) and key.value in mine:
+            okey, ovalue = mine.pop(key.value)
+            if not _is_null(ovalue):
+                pairs.append((okey, _merge(value, ovalue)))
+        else:
+            pairs.append((key, value))
+    pairs += [(k, v) for k, v in mine.values() if not _is_null(v)] + rest
+    merged = MappingNode(over.tag, pairs, over.start_mark, over.end_mark, over.flow_style)
+    if hasattr(over, "bench_source"):
+        merged.bench_source = over.bench_source  # type: ignore[attr-defined]
+    return merged
+
+
+def _with_bases(ctx: _Ctx, root: Node, source: str, chain: list[str],
+                bases: list[str]) -> Node:
+    """``root`` merged onto the base wiring its ``base:`` key names (itself perhaps an
+    overlay), the key removed; ``_BAD`` when a base cannot be read (a missing file, a
+    cycle: reported at that key's line, and nothing else is checked)."""
+    if not isinstance(root, MappingNode) or root.tag != _MAP:
+        return root
+    found = [(k, v) for k, v in root.value
+             if isinstance(k, ScalarNode) and k.value == BASE_KEY]
+    if not found:
+        return root
+    key, value = found[0]
+    root = MappingNode(root.tag, [(k, v) for k, v in root.value if k is not key],
+                       root.start_mark, root.end_mark, root.flow_style)
+    if hasattr(key, "bench_source"):
+        root.bench_source = key.bench_source  # type: ignore[attr-defined]
+    name = _text(ctx, value, BASE_KEY)
+    if name is _BAD:
+        return _BAD
+    path = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(source)), name))
+    if path in chain:
+        ctx.err(value, BASE_KEY, f"base wiring {name!r} is this file or one that it is a "
+                                 "base of (a cycle)")
+        return _BAD
+    if len(chain) > MAX_BASES:
+        ctx.err(value, BASE_KEY, f"more than {MAX_BASES} base wirings in a chain")
+        return _BAD
+    try:
+        text = read_text(path, MAX_YAML_BYTES)
+    except UnreadableFile as e:
+        ctx.err(value, BASE_KEY, f"base wiring {name!r}: {e.message}")
+        return _BAD
+    base_root, problems = compose_yaml(text, path)
+    if problems:
+        ctx.problems.extend(problems)
+        return _BAD
+    if base_root is None:
+        return root
+    _stamp(base_root, path)
+    bases.append(path)
+    base_root = _with_bases(ctx, base_root, path, [*chain, path], bases)
+    return _BAD if base_root is _BAD else _merge(base_root, root)
 
 
 def load_wiring(path: str | os.PathLike, *, emulator_kinds: Names | None = None,

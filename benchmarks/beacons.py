@@ -10,7 +10,7 @@ Three tables, each figure with a ratio to a baseline run in the same process:
    poses for a firmer p95 (the verdict is taken on the 400).
 2. Odometry drift (:func:`bench.experiment.beacons.drift`): two laps of a 4 m square with a
    1 % wheel-diameter error (thesis Fig 3.2), beacon-fused estimate against odometry alone
-   (baseline: the same rig with ``localization: odometry``).
+   (baseline: the same wiring with ``localization: odometry``).
 3. CPU per strobe cycle: the receiver board's model of three bursts
    (:func:`emulators.dtmf_beacons.measure`, baseline) against the same with waveform mode
    (each burst synthesized at its SNR and decoded by

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+from array import array
 import os
 import resource
 import sys
@@ -41,3 +42,33 @@ async def timer_lateness(period: float, seconds: float) -> tuple[np.ndarray, flo
     loop.call_at(start, fire, 0)
     await done.wait()
     return late, (cpu_seconds() - cpu0) / seconds
+
+
+def process_cpu_seconds(pid: int) -> float:
+    """CPU seconds of process ``pid`` so far, every thread of it, from the scheduler's own
+    nanosecond count (``/proc/PID/task/*/schedstat``): exact for a short-lived process,
+    where ``/proc/PID/stat``'s clock ticks would round away most of what it used."""
+    total = 0
+    base = f"/proc/{pid}/task"
+    for tid in os.listdir(base):
+        try:
+            with open(f"{base}/{tid}/schedstat") as f:
+                total += int(f.read().split()[0])
+        except (FileNotFoundError, ProcessLookupError):  # a thread that just ended
+            pass
+    return total / 1e9
+
+
+def byte_lateness(samples: array) -> tuple[float, float]:
+    """Per-byte lateness (ms, p50 and p99) from the lanes' observer samples (now, due
+    time of the first and of the last byte, count): bytes due evenly from first to last."""
+    if not samples:
+        return float("nan"), float("nan")
+    arr = np.frombuffer(samples, dtype=np.float64).reshape(-1, 4)
+    counts = arr[:, 3].astype(int)
+    starts = np.repeat(arr[:, 1], counts)
+    step = np.repeat(np.where(counts > 1, (arr[:, 2] - arr[:, 1]) / np.maximum(counts - 1, 1),
+                              0.0), counts)
+    offsets = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    late = np.repeat(arr[:, 0], counts) - (starts + offsets * step)
+    return float(np.median(late) * 1e3), float(np.percentile(late, 99) * 1e3)

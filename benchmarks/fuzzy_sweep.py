@@ -2,7 +2,7 @@
 
 For every combination of me ∈ {40, 80, 120}, med ∈ {30, 90, 200} and (low, high) ∈
 {(200, 400), (150, 450)} (mid 300 mm/s), the four trail scenarios (straight, right_angle,
-s_curve, arbitrary) run on the virtual rig with the scenario's kinematic configuration's
+s_curve, arbitrary) run on the panel in virtual time with the scenario's kinematic configuration's
 fuzzy parameters replaced. One row per combination: the constants, per scenario whether
 the last goal was reached (Y/n) and the rms cross-track error (mm), the worst rms, and the
 row's total CPU. The row equal to the defaults (``FuzzyParams()``) is marked ``*``; it is
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
-from dataclasses import replace
+from dataclasses import fields, replace
 
 from common import cpu_seconds  # noqa: F401,E402  (puts the project on sys.path)
 
@@ -48,7 +48,8 @@ def run_row(scenarios: list[Scenario], params: FuzzyParams) -> tuple[list[tuple]
     cells, cpu = [], 0.0
     for sc in scenarios:
         # run() builds a fresh world per run, so the Scenario can be reused
-        swept = replace(sc, kinematic=replace(sc.kinematic, fuzzy=params))
+        swept = sc.with_settings(*(f"fuzzy.{f.name}={getattr(params, f.name)}"
+                                   for f in fields(FuzzyParams)))
         outcome = run(swept)
         cells.append((bool(outcome.metrics.get("reached")), outcome.metrics.get("rms_xte_mm")))
         cpu += outcome.cpu_s

@@ -1,4 +1,4 @@
-"""MODBUS benchmark: one poll cycle against the wire-time minimum, and transactions/s.
+"""MODBUS benchmark: one poll cycle against the spec's wire-time minimum, both framings.
 
 A bench (on its own event-loop thread) runs one ``modbus_io`` emulator (module 1 = dio16,
 module 2 = ai8) on the internal end of a wire; this process is the master on the wire's
@@ -8,12 +8,23 @@ timeout loop until its length is complete.
 Poll cycle: read 16 DI from id 1 (FC 02), read 8 input registers from id 2 (FC 04),
 write 16 coils to id 1 (FC 0F); the master keeps t3.5 of silence after each reply before
 its next request, as the serial-line spec asks. With pacing on, at 9600 and 19200 baud on
-an 8E1 line (11 bits a character), the cycle time (first request byte written to the last
-reply byte read; median and p99) is compared with the wire-time minimum: every frame's
-characters at 11 bits each, plus t3.5 after each request and between transactions
-(5 × t3.5 per cycle), and with this line's floor, the characters plus the master's 2 gaps
-(the emulator replies as soon as a request is complete by its length, without a t3.5 of
-its own). With pacing off, transactions/s of back-to-back FC 02 requests.
+an 8E1 line (11 bits a character, as the spec asks), the cycle time (first request byte
+written to the last reply byte read) is measured with the emulator's two framings:
+
+* ``silence`` (the default): the module answers t3.5 after a request's last byte, the
+  earliest a spec-following module can. The spec minimum is every frame's characters plus
+  t3.5 after each request and between transactions (5 × t3.5 a cycle): no cycle may be
+  shorter, and the benchmark checks that every one is not.
+* ``length``: the module answers as soon as the length table says a request is complete,
+  so the floor is the characters plus the master's own 2 gaps; every cycle must reach it.
+
+t3.5 and the character time come from the line (:func:`wires.modbus_rtu.rtu_timing`), the
+one definition the emulator uses too. With pacing off, transactions/s of back-to-back FC 02
+requests at 115200, both framings; framing on silences must stay below one transaction per
+t3.5. The checks' only slack is the emulator's own timer grace
+(:data:`emulators.modbus_io.TIMER_GRACE`) and the clock's resolution. Nothing is written
+into the tree (each bench runs in a temporary directory, removed after); the exit status
+is 1 when a check fails.
 
     python benchmarks/modbus.py [--cycles 50] [--seconds 3] [--bauds 9600,19200]
 """
@@ -24,6 +35,8 @@ import argparse
 import asyncio
 import os
 import select
+import shutil
+import sys
 import tempfile
 import threading
 import time
@@ -35,7 +48,7 @@ from core.clock import LoopClock
 from bench.config import BenchSettings, EmulatorSpec, EndSpec, WireSpec, Wiring
 from core.line import LineSettings
 from bench.panel import Panel
-from emulators.modbus_io import char_time, t35
+from emulators.modbus_io import FRAMINGS, TIMER_GRACE
 from wires import modbus_rtu as mb
 
 CYCLE = (
@@ -43,13 +56,20 @@ CYCLE = (
     (2, mb.ReadRequest(mb.READ_INPUT, 0, 8)),
     (1, mb.WriteCoils(0, tuple(i % 3 == 0 for i in range(16)))),
 )
+#: The slack of a lower-bound check, per transaction: the emulator's reply grace and the
+#: resolution of the clock both sides read.
+SLACK = TIMER_GRACE + time.get_clock_info("monotonic").resolution
 
 
-def wiring(baud: int, pacing: bool) -> Wiring:
+def line_for(baud: int) -> LineSettings:
+    return LineSettings(baud=baud, parity="E")  # 8E1: 11 bits a character, as RTU asks
+
+
+def wiring(baud: int, pacing: bool, framing: str) -> Wiring:
     ends = (EndSpec("bus", "io", "internal"), EndSpec("bus", "master", "pty"))
-    line = LineSettings(baud=baud, parity="E")  # 8E1: 11 bits a character, as RTU asks
-    wire = WireSpec("bus", ends, line_settings=line, pacing=pacing, protocol="modbus")
-    emu = EmulatorSpec("io", "modbus_io", "bus", "io", {"baud": baud})
+    wire = WireSpec("bus", ends, line_settings=line_for(baud), pacing=pacing,
+                    protocol="modbus")
+    emu = EmulatorSpec("io", "modbus_io", "bus", "io", {"framing": framing})
     return Wiring("<benchmark>", BenchSettings(), {"bus": wire}, {"io": emu}, {}, {})
 
 
@@ -57,13 +77,13 @@ class ThreadedBench:
     """The panel on its own event loop, so the master can block on the pty here."""
 
     def __init__(self, wiring_: Wiring) -> None:
+        self.run_dir = tempfile.mkdtemp(prefix="prabench-modbus-")
         self.loop = asyncio.new_event_loop()
         self.thread = threading.Thread(target=self.loop.run_forever, daemon=True)
         self.thread.start()
 
         async def start() -> Panel:
-            panel = Panel(wiring_, tempfile.mkdtemp(prefix="prabench-modbus-"), LoopClock(),
-                          report=lambda _m: None)
+            panel = Panel(wiring_, self.run_dir, LoopClock(), report=lambda _m: None)
             await panel.start()
             return panel
 
@@ -73,6 +93,7 @@ class ThreadedBench:
         self.loop.call_soon_threadsafe(self.panel.stop)
         self.loop.call_soon_threadsafe(self.loop.stop)
         self.thread.join(5)
+        shutil.rmtree(self.run_dir, ignore_errors=True)
 
 
 class Master:
@@ -115,15 +136,18 @@ def cycle_chars() -> int:
     return chars
 
 
-def wire_minimum(baud: int) -> float:
-    """Characters plus t3.5 after each request and between transactions."""
-    return cycle_chars() * char_time(baud) + (2 * len(CYCLE) - 1) * t35(baud)
+def wire_minimum(line: LineSettings) -> float:
+    """The spec minimum: characters plus t3.5 after each request (the module's) and
+    between transactions (the master's)."""
+    timing = mb.rtu_timing(line)
+    return cycle_chars() * timing.char + (2 * len(CYCLE) - 1) * timing.t35
 
 
-def line_floor(baud: int) -> float:
-    """Characters plus the master's own gaps: the emulator answers a request as soon as
-    the length table says it is complete, without waiting out its t3.5."""
-    return cycle_chars() * char_time(baud) + (len(CYCLE) - 1) * t35(baud)
+def line_floor(line: LineSettings) -> float:
+    """Characters plus the master's own gaps: what a module that answers as soon as the
+    length table says a request is complete (framing: length) allows."""
+    timing = mb.rtu_timing(line)
+    return cycle_chars() * timing.char + (len(CYCLE) - 1) * timing.t35
 
 
 def _reply_for(req: mb.Request) -> mb.Response:
@@ -134,10 +158,10 @@ def _reply_for(req: mb.Request) -> mb.Response:
     return mb.RegistersReply(req.function, (0,) * req.count)
 
 
-def poll_cycles(baud: int, cycles: int) -> np.ndarray:
-    bench = ThreadedBench(wiring(baud, pacing=True))
+def poll_cycles(baud: int, framing: str, cycles: int) -> np.ndarray:
+    bench = ThreadedBench(wiring(baud, pacing=True, framing=framing))
     master = Master(bench.panel.ports["bus.master"])
-    gap = t35(baud)
+    gap = mb.rtu_timing(line_for(baud)).t35
     times = []
     try:
         for i in range(cycles + 2):  # the first two warm up
@@ -157,8 +181,8 @@ def poll_cycles(baud: int, cycles: int) -> np.ndarray:
     return np.array(times)
 
 
-def transactions_per_second(seconds: float) -> tuple[float, int]:
-    bench = ThreadedBench(wiring(115200, pacing=False))
+def transactions_per_second(framing: str, seconds: float) -> tuple[float, int]:
+    bench = ThreadedBench(wiring(115200, pacing=False, framing=framing))
     master = Master(bench.panel.ports["bus.master"])
     unit, req = CYCLE[0]
     count = 0
@@ -174,24 +198,54 @@ def transactions_per_second(seconds: float) -> tuple[float, int]:
     return count / (now - start), count
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--cycles", type=int, default=50)
-    p.add_argument("--seconds", type=float, default=3.0)
-    p.add_argument("--bauds", default="9600,19200")
-    args = p.parse_args()
-    print(f"poll cycle: {cycle_chars()} characters on the wire")
-    print(f"{'baud':>6} {'cycles':>6} {'min ms':>7} {'floor ms':>8} {'p50 ms':>7} "
-          f"{'p99 ms':>7} {'p50/min':>7} {'p50/floor':>9} {'p99/floor':>9}")
+    p.add_argument("--cycles", type=int, default=50, help="poll cycles measured per row "
+                   "(default %(default)s; e.g. 10 for a short run)")
+    p.add_argument("--seconds", type=float, default=3.0, help="seconds of back-to-back "
+                   "transactions per framing, pacing off (default %(default)g)")
+    p.add_argument("--bauds", default="9600,19200",
+                   help="comma-separated line speeds (default %(default)s)")
+    args = p.parse_args(argv)
+    problems: list[str] = []
+    print(f"poll cycle: {cycle_chars()} characters on the wire, 8E1; spec min = characters "
+          f"+ {2 * len(CYCLE) - 1} × t3.5, floor = characters + {len(CYCLE) - 1} × t3.5")
+    print(f"{'baud':>6} {'framing':>8} {'cycles':>6} {'t3.5 ms':>7} {'spec min':>8} "
+          f"{'floor':>7} {'least':>7} {'p50 ms':>7} {'p99 ms':>7} {'p50/min':>7} "
+          f"{'p50/floor':>9}")
     for baud in (int(b) for b in args.bauds.split(",")):
-        t = poll_cycles(baud, args.cycles) * 1e3
-        lo, floor = wire_minimum(baud) * 1e3, line_floor(baud) * 1e3
-        p50, p99 = float(np.median(t)), float(np.percentile(t, 99))
-        print(f"{baud:>6} {len(t):>6} {lo:>7.2f} {floor:>8.2f} {p50:>7.2f} {p99:>7.2f} "
-              f"{p50 / lo:>7.3f} {p50 / floor:>9.3f} {p99 / floor:>9.3f}")
-    rate, n = transactions_per_second(args.seconds)
-    print(f"pacing off: {rate:.0f} transactions/s (FC 02, 16 DI; {n} in {args.seconds:g} s)")
+        line = line_for(baud)
+        lo, floor = wire_minimum(line), line_floor(line)
+        medians = {}
+        for framing in FRAMINGS:
+            t = poll_cycles(baud, framing, args.cycles)
+            least, p50, p99 = float(t.min()), float(np.median(t)), float(np.percentile(t, 99))
+            medians[framing] = p50
+            print(f"{baud:>6} {framing:>8} {len(t):>6} {mb.rtu_timing(line).t35 * 1e3:>7.3f} "
+                  f"{lo * 1e3:>8.2f} {floor * 1e3:>7.2f} {least * 1e3:>7.2f} "
+                  f"{p50 * 1e3:>7.2f} {p99 * 1e3:>7.2f} {p50 / lo:>7.3f} {p50 / floor:>9.3f}")
+            bound, name = (lo, "spec minimum") if framing == "silence" else (floor, "floor")
+            if least < bound - len(CYCLE) * SLACK:
+                problems.append(f"{baud} baud, framing {framing}: a cycle of "
+                                f"{least * 1e3:.3f} ms, below the {name} {bound * 1e3:.3f} ms")
+        if not medians["silence"] > medians["length"]:
+            problems.append(f"{baud} baud: framing on silences ({medians['silence'] * 1e3:.2f}"
+                            f" ms) is not slower than by length ({medians['length'] * 1e3:.2f}"
+                            " ms): the module's t3.5 is missing")
+    t35_fast = mb.rtu_timing(line_for(115200)).t35
+    for framing in FRAMINGS:
+        rate, n = transactions_per_second(framing, args.seconds)
+        print(f"pacing off, framing {framing}: {rate:.0f} transactions/s (FC 02, 16 DI at "
+              f"115200; {n} in {args.seconds:g} s)")
+        if framing == "silence" and rate > 1 / t35_fast:
+            problems.append(f"pacing off: {rate:.0f} transactions/s, more than one per t3.5 "
+                            f"({1 / t35_fast:.0f}/s)")
+    for problem in problems:
+        print(f"FAIL: {problem}")
+    if not problems:
+        print("checks: every cycle at or above its bound; silence framing slower than length")
+    return 1 if problems else 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common import cpu_seconds, timer_lateness  # noqa: E402  (puts the project on sys.path)
+from common import byte_lateness, cpu_seconds, timer_lateness  # noqa: E402  (puts the project on sys.path)
 
 from core.clock import LoopClock, MonotonicClock  # noqa: E402
 from bench.config import BenchSettings, EndSpec, WireSpec, Wiring  # noqa: E402
@@ -121,7 +121,7 @@ async def measure(n: int, baud: int, seconds: float) -> Result:
     panel.stop()
     report = json.loads(out)
     ideal = baud / LineSettings(baud).bits_per_char * report["window"] * len(paths)
-    return Result(n, baud, sum(report["received"]) / ideal, *_latency(samples), cpu)
+    return Result(n, baud, sum(report["received"]) / ideal, *byte_lateness(samples), cpu)
 
 
 async def timer_floor(seconds: float) -> Result:
@@ -129,20 +129,6 @@ async def timer_floor(seconds: float) -> Result:
     late, cpu = await timer_lateness(LineSettings(9600).char_time, seconds)
     return Result(0, 9600, 1.0, float(np.median(late) * 1e3),
                   float(np.percentile(late, 99) * 1e3), cpu)
-
-
-def _latency(samples: array) -> tuple[float, float]:
-    """Per-byte lateness: a burst of n bytes due evenly from ``first`` to ``last``."""
-    if not samples:
-        return float("nan"), float("nan")
-    arr = np.frombuffer(samples, dtype=np.float64).reshape(-1, 4)
-    counts = arr[:, 3].astype(int)
-    starts = np.repeat(arr[:, 1], counts)
-    step = np.repeat(np.where(counts > 1, (arr[:, 2] - arr[:, 1]) / np.maximum(counts - 1, 1),
-                              0.0), counts)
-    offsets = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
-    late = np.repeat(arr[:, 0], counts) - (starts + offsets * step)
-    return float(np.median(late) * 1e3), float(np.percentile(late, 99) * 1e3)
 
 
 def main() -> None:

@@ -5,7 +5,7 @@ Three tables, each figure with a ratio to a baseline run in the same process:
 1. Reads/s per reader at 115200 baud, in simulated time (:class:`core.clock.VirtualClock`):
    a :class:`emulators.rfid_reader.Pn532Device` over a world holding one robot and one tag,
    joined to the MCU's :class:`mcu.kin.rfid.TagReader` (default settings, polled every main
-   loop tick as :class:`mcu.kin.core.KinematicCore` does) by two :class:`bench.rig.Pipe`s
+   loop tick as :class:`mcu.kin.core.KinematicCore` does) by two :class:`Pipe`s (a minimal serial line, below)
    (host -> reader, reader -> host). Each time a :class:`~mcu.kin.rfid.TagRead` is reported
    the robot is put away from the tag, and back over it when the reader ends the passage
    (``gone_after`` "no tag" answers), so every cycle is one full tag read
@@ -37,13 +37,12 @@ from common import cpu_seconds  # noqa: F401,E402  (puts the project on sys.path
 
 from core.clock import VirtualClock  # noqa: E402
 from bench.experiment import rfid as exp  # noqa: E402
-from bench.rig import Pipe  # noqa: E402
+from core.line import LineSettings  # noqa: E402
 from emulators.physics import Pose  # noqa: E402
 from emulators.rfid_reader import Pn532Device  # noqa: E402
 from emulators.world import World  # noqa: E402
 from mcu.kin.config import KinConfig  # noqa: E402
 from mcu.kin.rfid import TagReader  # noqa: E402
-from wires.base import BITS_PER_BYTE  # noqa: E402
 from wires.pn532 import HSU_BAUD  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -57,6 +56,24 @@ ZERO_DELAYS = {k: 0.0 for k in DELAYS}
 # docs/experiments.md, "Results": the trails followed with the pheromone server
 SERVER = {"right_angle": (60.4, 214.9), "s_curve": (32.4, 58.6)}
 
+
+
+class Pipe:
+    """One direction of a serial line: bytes arrive after their wire time, in order (the
+    retired virtual rig's line, kept here as this benchmark's reference)."""
+
+    def __init__(self, clock: VirtualClock, baud: int, deliver) -> None:
+        self.clock, self.baud, self.deliver = clock, baud, deliver
+        self.bytes = 0
+        self._free = 0.0  # when the line is idle again
+
+    def write(self, data: bytes) -> None:
+        if not data:
+            return
+        self.bytes += len(data)
+        start = max(self.clock.now(), self._free)
+        self._free = start + len(data) * LineSettings(self.baud).char_time
+        self.clock.call_at(self._free, self.deliver, bytes(data))
 
 def render(rows: list[tuple[str, ...]], left: int = 1) -> list[str]:
     """Columns padded to their widest cell; the first ``left`` left-aligned, the rest right."""
@@ -92,7 +109,7 @@ class ReaderRun:
 
     @property
     def wire_s(self) -> float:
-        return max(self.host_bytes, self.chip_bytes) * BITS_PER_BYTE / HSU_BAUD
+        return max(self.host_bytes, self.chip_bytes) * LineSettings(HSU_BAUD).char_time
 
     @property
     def cpu_per_s(self) -> float:

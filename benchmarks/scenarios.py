@@ -1,10 +1,10 @@
-"""Scenario benchmark: every thesis experiment on the virtual rig, and what it costs in CPU.
+"""Scenario benchmark: every thesis experiment on the panel in virtual time, and what it costs in CPU.
 
 Runs each scenario of ``scenarios/`` (or those named on the command line) with
 :func:`bench.experiment.run.run`, writes its trajectory PNG and metrics JSON to ``--out``,
 and prints the metrics table. Then, per scenario, the real-time ratio (robot seconds
 simulated per CPU second) and the baseline run in the same process: the same scenario's
-rig with the kinematic MCU idle (built the same way, run to the same robot time, no goal
+wiring with the kinematic MCU idle (built the same way, run to the same robot time, no goal
 sent), so the cost of navigation (fuzzy controller, rebound, pheromone queries) shows
 apart from the emulator's physics. "ratio to idle" = CPU of the scenario run / CPU of
 the idle run.
@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import argparse
 import os
+import tempfile
 import time
 
 from common import cpu_seconds  # noqa: F401,E402  (puts the project on sys.path)
 
-from bench.experiment.run import Outcome, build_rig, find, names, run, table  # noqa: E402
+from bench.experiment.run import Outcome, build_bench, find, names, run, table  # noqa: E402
 from bench.experiment.spec import Scenario, load_scenario  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -36,18 +37,22 @@ LEGEND = (
 
 
 def idle_cpu(sc: Scenario, robot_s: float) -> float:
-    """CPU s of the scenario's rig run to ``robot_s`` with no goal: physics, timers, polls."""
-    rig = build_rig(sc)
-    cpu0 = time.process_time()
-    rig.run_until(robot_s)
-    return time.process_time() - cpu0
+    """CPU s of the scenario's panel run to ``robot_s`` with no goal: physics, timers,
+    polls, the wires."""
+    with tempfile.TemporaryDirectory(prefix="prabench-idle-") as run_dir:
+        vb = build_bench(sc, run_dir)
+        cpu0 = time.process_time()
+        vb.run_until(robot_s)
+        cpu = time.process_time() - cpu0
+        vb.stop()
+    return cpu
 
 
 def cost_table(outcomes: list[Outcome], idle: list[float]) -> list[str]:
     head = ("scenario", "robot s", "CPU s", "x real time", "idle CPU s", "ratio to idle")
     rows = [head]
     for o, cpu_idle in zip(outcomes, idle):
-        robot = o.rig.clock.now()
+        robot = o.bench.clock.now()
         rows.append((o.scenario.name, f"{robot:.1f}", f"{o.cpu_s:.2f}",
                      f"{robot / o.cpu_s:.1f}" if o.cpu_s > 0 else "-", f"{cpu_idle:.2f}",
                      f"{o.cpu_s / cpu_idle:.2f}x" if cpu_idle > 0 else "-"))
@@ -67,7 +72,7 @@ def main() -> int:
         sc = load_scenario(find(name))
         outcome = run(sc, args.out)
         outcomes.append(outcome)
-        idle.append(idle_cpu(sc, outcome.rig.clock.now()))
+        idle.append(idle_cpu(sc, outcome.bench.clock.now()))
         print(f"{sc.name}: {outcome.png}, {outcome.json}", flush=True)
         for line in outcome.failures:
             print(f"  FAIL {line}")
@@ -77,7 +82,7 @@ def main() -> int:
     print("\n".join(cost_table(outcomes, idle)))
     total, total_idle = sum(o.cpu_s for o in outcomes), sum(idle)
     if total_idle > 0:
-        print(f"all: {total:.2f} CPU s, idle rigs {total_idle:.2f} CPU s, "
+        print(f"all: {total:.2f} CPU s, idle runs {total_idle:.2f} CPU s, "
               f"ratio to idle {total / total_idle:.2f}x")
     print()
     print("\n".join(LEGEND))

@@ -2,13 +2,17 @@
 
 Two clocks share one small interface:
 
-* :class:`LoopClock` — the bench's clock: asyncio's monotonic loop time, with timers on the
-  event loop. A virtual-time loop can later stand in for it without touching its users.
+* :class:`LoopClock` — the bench's real-time clock: asyncio's monotonic loop time, timers
+  on the event loop, and the loop's file-descriptor I/O (:class:`RealTimeIO`) for the
+  endpoints that need it (ptys, serial devices, TCP).
 * :class:`MonotonicClock` — for blocking programs (``mcu/``, ``ground/``, CLI followers):
   ``time.monotonic`` and a blocking ``sleep``.
-* :class:`VirtualClock` — simulated time for the virtual rig (:mod:`bench.rig`): timers
-  fire in order as the caller advances time, so a run is deterministic and as fast as the
-  CPU allows.
+* :class:`VirtualClock` — simulated time: timers fire in order as the caller advances
+  time, so a run is deterministic and as fast as the CPU allows. It has no file-descriptor
+  I/O (``real_time`` is False): on it, only in-process ends and programs can run.
+
+Everything on the bench that needs time or I/O asks its clock, never the event loop, so the
+one engine (the patch panel) runs on either clock (docs/architecture.md).
 
 ``wall()`` is the only place wall-clock time is read (captures record it once, in their
 header, so monotonic timestamps can be related to real time).
@@ -38,8 +42,24 @@ class Clock(Protocol):
         ...
 
 
+class RealTimeIO(Protocol):
+    """File-descriptor readiness callbacks: what only a real-time clock can offer."""
+
+    def add_reader(self, fd: int, callback: Callable[[], None]) -> None: ...
+
+    def remove_reader(self, fd: int) -> None: ...
+
+    def add_writer(self, fd: int, callback: Callable[[], None]) -> None: ...
+
+    def remove_writer(self, fd: int) -> None: ...
+
+    def call_soon_threadsafe(self, callback: Callable[..., Any], *args: Any) -> None: ...
+
+
 class LoopClock:
-    """Monotonic time and timers of an asyncio event loop."""
+    """Monotonic time, timers and file-descriptor I/O of an asyncio event loop."""
+
+    real_time = True
 
     def __init__(self, loop: asyncio.AbstractEventLoop | None = None) -> None:
         self._loop = loop or asyncio.get_running_loop()
@@ -62,6 +82,22 @@ class LoopClock:
 
     async def sleep(self, delay: float) -> None:
         await asyncio.sleep(delay)
+
+    def add_reader(self, fd: int, callback: Callable[[], None]) -> None:
+        self._loop.add_reader(fd, callback)
+
+    def remove_reader(self, fd: int) -> None:
+        self._loop.remove_reader(fd)
+
+    def add_writer(self, fd: int, callback: Callable[[], None]) -> None:
+        self._loop.add_writer(fd, callback)
+
+    def remove_writer(self, fd: int) -> None:
+        self._loop.remove_writer(fd)
+
+    def call_soon_threadsafe(self, callback: Callable[..., Any], *args: Any) -> None:
+        """Run ``callback`` on the loop's thread (a reader thread hands its bytes over)."""
+        self._loop.call_soon_threadsafe(callback, *args)
 
 
 class MonotonicClock:
@@ -98,6 +134,7 @@ class VirtualClock:
     """
 
     EPOCH = 1_800_000_000.0
+    real_time = False
 
     def __init__(self, start: float = 0.0) -> None:
         self._now = start

@@ -13,10 +13,13 @@ from collections.abc import Iterable
 from typing import Any, Mapping, Protocol
 
 from core.clock import LoopClock
+from core.line import LineSettings
 
 
 class Port(Protocol):
-    """Where a device writes its replies."""
+    """Where a device writes its replies. A port may also carry ``line``, the
+    :class:`LineSettings` of the wire it is on (the bench's ports do); ``Device.attach``
+    keeps it as ``device.line``."""
 
     name: str
 
@@ -26,10 +29,12 @@ class Port(Protocol):
 class CollectingPort:
     """A port that keeps what a device writes: all of it in ``out``, each write in
     ``writes``. For running a device's logic outside a bench (a conformance suite that
-    answers through an emulator's own code, the tests)."""
+    answers through an emulator's own code, the tests); ``line`` is the line it stands
+    for (default 9600 8N1)."""
 
-    def __init__(self, name: str = "collect") -> None:
+    def __init__(self, name: str = "collect", line: LineSettings | None = None) -> None:
         self.name = name
+        self.line = line if line is not None else LineSettings()
         self.out = bytearray()
         self.writes: list[bytes] = []
 
@@ -41,7 +46,14 @@ class CollectingPort:
 class Device(ABC):
     """An emulated device. ``options`` come from the ``emulators:`` entry of the wiring;
     ``world`` is the bench's shared world model; ``seed`` seeds the device's randomness.
-    A device with a ``tick(dt)`` method is stepped by the bench's simulation loop."""
+    A device with a ``tick(dt)`` method is stepped by the bench's simulation loop.
+
+    ``line`` is the line the device is attached to (baud, frame shape; 9600 8N1 until
+    then), for a device whose timing follows the line (MODBUS RTU's t3.5). A device that
+    frames on the line's silences defines the optional hook
+    ``receive_run(data, start, end)``: the bench then delivers each run of back-to-back
+    bytes with the line times its first byte began and its last byte was complete, instead
+    of calling ``receive`` (docs/devices.md, docs/bench.md "Pacing")."""
 
     #: Option names and defaults this device accepts; unknown options are an error.
     defaults: Mapping[str, Any] = {}
@@ -58,11 +70,16 @@ class Device(ABC):
         self.seed = seed  # for the device's own random streams (sensor noise)
         self.port: Port | None = None
         self.clock: LoopClock | None = None
+        self.line = LineSettings()
 
     def attach(self, port: Port, clock: LoopClock) -> None:
-        """Called once the bench has a line for the device; start timers here."""
+        """Called once the bench has a line for the device; start timers here. The port's
+        ``line`` (the wire's settings) becomes ``self.line``; a port without one (a bare
+        test port) leaves the default 9600 8N1."""
         self.port = port
         self.clock = clock
+        line = getattr(port, "line", None)
+        self.line = line if isinstance(line, LineSettings) else LineSettings()
 
     def detach(self) -> None:
         """The bench is shutting down: stop timers."""

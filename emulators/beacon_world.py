@@ -14,44 +14,44 @@ from __future__ import annotations
 
 from typing import Any
 
+from core.checks import (BAD, COORD_LIMIT, Checker, as_list, describe, identifier, mapping,
+                         number, point)
 from core.numbers import Range
 from emulators.acoustics import BeaconSpec
-from emulators.world import (_BAD, COORD_LIMIT, _Checker, _describe, _list, _mapping, _name,
-                             _number, _point)
 from wires.dtmf import MAX_ADDR, TONES
 
 BEACON_KEYS = ("name", "key", "at", "address", "level", "heading", "beam")
 ADDRESS = Range(1, MAX_ADDR, integer=True)  # on the strobe bus
 
 
-def check_beacons(ck: _Checker, data: Any) -> list[BeaconSpec]:
+def check_beacons(ck: Checker, data: Any) -> list[BeaconSpec]:
     out: list[BeaconSpec] = []
     seen: dict[str, dict[Any, int]] = {"name": {}, "key": {}, "address": {}}
-    for i, item in enumerate(_list(ck, data, ck.path("beacons")) or []):
+    for i, item in enumerate(as_list(ck, data, ck.path("beacons")) or []):
         path = ck.path(f"beacons[{i}]")
-        got = _mapping(ck, item, path, BEACON_KEYS, ("name", "key", "at"))
+        got = mapping(ck, item, path, BEACON_KEYS, ("name", "key", "at"))
         if got is None or any(k not in got for k in ("name", "key", "at")):
             continue
-        name = _name(ck, got["name"], f"{path}.name", "beacon")
+        name = identifier(ck, got["name"], f"{path}.name", "beacon")
         key = got["key"]
         if not isinstance(key, str) or key not in TONES:
             ck.err(f"{path}.key", f"expected a DTMF key (one of {''.join(TONES)}), got "
-                                  f"{_describe(key)}")
-            key = _BAD
-        at = _point(ck, got["at"], f"{path}.at")
+                                  f"{describe(key)}")
+            key = BAD
+        at = point(ck, got["at"], f"{path}.at")
         address = got.get("address", i + 1)
         if ADDRESS.takes(address):
             address = ADDRESS.check(address)  # 3.0 is 3
         else:
             ck.err(f"{path}.address", f"expected an address 1..{MAX_ADDR}, got "
-                                      f"{_describe(address)}")
-            address = _BAD
-        level = _number(ck, got.get("level", 100.0), f"{path}.level", 0, 200)
+                                      f"{describe(address)}")
+            address = BAD
+        level = number(ck, got.get("level", 100.0), f"{path}.level", 0, 200)
         heading = got.get("heading")
         if heading is not None:
-            heading = _number(ck, heading, f"{path}.heading", -360, 360)
-        beam = _number(ck, got.get("beam", 85.0), f"{path}.beam", 0, 360, lo_open=True)
-        if _BAD in (name, key, at, address, level, heading, beam):
+            heading = number(ck, heading, f"{path}.heading", -360, 360)
+        beam = number(ck, got.get("beam", 85.0), f"{path}.beam", 0, 360, lo_open=True)
+        if BAD in (name, key, at, address, level, heading, beam):
             continue
         clash = False
         for field, value in (("name", name), ("key", key), ("address", address)):

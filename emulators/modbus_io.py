@@ -7,19 +7,30 @@ Values come from and go to ``world.signals``; the maps and names are in docs/mod
 Strictness (what a real module does, see docs/modbus.md): silent on other ids, a bad CRC
 or a truncated frame; exception 01 for a function the model does not serve, 03 for a bad
 quantity / byte count / FC05 value, 02 for an address outside the map; broadcast (id 0)
-writes are applied to every module without a reply. A frame ends at t3.5 of silence,
-timed here and reported to the decoder. Standalone: ``python -m emulators.modbus_io
---port PATH|URL [-o baud=19200]``. Two fault switches (option ``fault``,
+writes are applied to every module without a reply.
+
+Framing (option ``framing``, docs/modbus.md "Framing and timing"): ``silence`` (default)
+frames on the line's silences as the serial-line spec does: a frame is the bytes between
+two silences of t3.5, a silence of more than t1.5 inside it breaks it, and the reply leaves
+t3.5 (plus ``turnaround`` and ``reply_delay``) after the request's last byte was complete
+on the line, the earliest a spec-following module can answer. t1.5 and t3.5 come from the
+line the device is attached to (:func:`wires.modbus_rtu.rtu_timing` of ``self.line``), and
+the silences are timed from the line times the bench reports (``receive_run``).
+``length`` answers as soon as the length table says a request is complete (plus
+``reply_delay``), the behaviour before framing on silences. Standalone: ``python -m
+emulators.modbus_io --port PATH|URL [--baud 19200]``. Two fault switches (option ``fault``,
 :data:`FAULTS`, off by default) break the line on purpose for the conformance suite.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 from core.clock import Timer
+from core.line import LineSettings
 from emulators.base import Device, fault_switches
 from emulators.world import World
 from wires import modbus_rtu as mb
@@ -38,16 +49,22 @@ FAULTS = {
     "answer_foreign_ids": "a unicast request to any id is served, as the first module would",
     "bad_crc": "every reply leaves with its two CRC bytes inverted",
 }
+FRAMINGS = ("silence", "length")
 SYSTEM_BASE = 480                 # 40481..40485: firmware lo/hi, name, name, address
+#: How early (s) a reply may leave its due time: asyncio fires a timer up to its clock's
+#: resolution early, and the reply queue allows this much so as not to spin on it.
+TIMER_GRACE = 1e-6
 
 
 def char_time(baud: int) -> float:
-    return 11 / baud             # the serial-line spec counts 11 bits per RTU character
+    """One character of 11 bits (the spec's 8E1 / 8N2) at ``baud``; for callers that have a
+    rate but no line (the conformance suite). The device itself uses its line's."""
+    return mb.rtu_timing(LineSettings(baud, parity="E")).char
 
 
 def t35(baud: int) -> float:
-    """Silence that ends a frame: 3.5 characters, fixed at 1.75 ms above 19200 baud."""
-    return 0.00175 if baud > 19200 else 3.5 * char_time(baud)
+    """t3.5 at ``baud`` with 11-bit characters (:func:`wires.modbus_rtu.rtu_timing`)."""
+    return mb.rtu_timing(LineSettings(baud, parity="E")).t35
 
 
 @dataclass
@@ -103,48 +120,152 @@ def build_modules(spec: Mapping[Any, Any]) -> dict[int, Module]:
     return modules
 
 
+def _seconds(options: Mapping[str, Any], key: str) -> float:
+    try:
+        value = float(options[key])
+    except (TypeError, ValueError):
+        raise ValueError(f"modbus_io: option {key}: {options[key]!r} is not a number of "
+                         "seconds") from None
+    if not value >= 0:
+        raise ValueError(f"modbus_io: option {key}: {value:g} s (must be >= 0)")
+    return value
+
+
 class ModbusIoDevice(Device):
     defaults = {
         "modules": {1: {"model": "dio16"}, 2: {"model": "ai8"}},
-        "baud": 9600,          # for t3.5 only (a pty has no baud)
-        "silence": None,       # seconds that end a frame; default t3.5 at ``baud``
-        "reply_delay": 0.0,    # seconds between the end of a request and the reply
+        "framing": "silence",  # silence: frames end at t3.5 of silence; length: at once
+        "silence": None,       # seconds that end a frame; default the line's t3.5
+        "turnaround": 0.0,     # seconds the module takes after a request's end to answer
+        "reply_delay": 0.0,    # further seconds before each reply (a configured delay)
         "fault": [],           # fault switches (FAULTS; docs/modbus.md), none by default
     }
 
     def __init__(self, options: dict[str, Any] | None = None, world: World | None = None,
                  seed: int = 0) -> None:
+        if options and "baud" in options:
+            raise ValueError("modbus_io: option 'baud' is gone: t3.5 follows the line the "
+                             "device is on (the wire's baud:, or --baud standalone)")
         super().__init__(options, world if world is not None else World.default(), seed)
         o = self.options
         self.faults = fault_switches(o["fault"], FAULTS, "modbus_io")
         self.modules = build_modules(o["modules"])
-        self.silence = float(o["silence"]) if o["silence"] is not None else t35(int(o["baud"]))
-        self.reply_delay = float(o["reply_delay"])
-        self.decoder = mb.RtuDecoder("request")
+        if o["framing"] not in FRAMINGS:
+            raise ValueError(f"modbus_io: option framing: {o['framing']!r} (known: "
+                             f"{', '.join(FRAMINGS)})")
+        self.framing: str = o["framing"]
+        self._silence_option = None if o["silence"] is None else _seconds(o, "silence")
+        self.turnaround = _seconds(o, "turnaround")
+        self.reply_delay = _seconds(o, "reply_delay")
+        self._set_timing()
+        # silence framing: a frame is only ever a whole segment (no length table)
+        self.decoder = mb.RtuDecoder("none" if self.framing == "silence" else "request")
         self.signals: dict[str, Any] = self.world.signals
         self.stats: dict[str, int] = {"requests": 0, "replies": 0, "exceptions": 0,
-                                      "foreign": 0, "broadcasts": 0, "bad_frames": 0}
+                                      "foreign": 0, "broadcasts": 0, "bad_frames": 0,
+                                      "broken_frames": 0}
         self._gap_timer: Timer | None = None
+        self._reply_timer: Timer | None = None
+        self._outbox: deque[tuple[float, bytes]] = deque()  # (line time to leave, reply)
+        self._last_end = float("-inf")   # line time the last byte heard was complete
+        self._broken = False             # the open segment had a silence over t1.5
+        self._frame_end = 0.0            # when the frame being served ended (line time)
+
+    def _set_timing(self) -> None:
+        """t1.5 and t3.5 of the device's line. ``t15`` is the rule in force (None: off): an
+        explicit ``silence`` replaces t3.5 and turns it off (a line that needs a longer
+        silence splits frames), and framing by length never had it."""
+        timing = mb.rtu_timing(self.line)
+        enforced = self._silence_option is None and self.framing == "silence"
+        self.t15: float | None = timing.t15 if enforced else None
+        self.silence = timing.t35 if self._silence_option is None else self._silence_option
+
+    def attach(self, port: Any, clock: Any) -> None:
+        super().attach(port, clock)
+        self._set_timing()
+
+    def detach(self) -> None:
+        for timer in (self._gap_timer, self._reply_timer):
+            if timer is not None:
+                timer.cancel()
+        self._gap_timer = self._reply_timer = None
+        self._outbox.clear()
+        super().detach()
 
     # --- bytes in ---
     def receive(self, data: bytes) -> None:
+        """Bytes without line times (a caller outside the bench): taken as complete now.
+        Without a clock the device cannot time silences: whatever framing, a frame is
+        served when the decoder yields it (the owner calls ``decoder.gap()``)."""
+        if self.clock is None:
+            self.decoder.feed(data)
+            self._frame_end = 0.0
+            self._drain()
+            return
+        now = self.clock.now()
+        self.receive_run(data, now, now)
+
+    def receive_run(self, data: bytes, start: float, end: float) -> None:
+        """Bytes that were back to back on the line from ``start`` to ``end`` (the bench's
+        line times, :meth:`bench.lane.Lane.take_runs`)."""
+        if self.clock is None:
+            self.receive(data)
+            return
+        if not data:
+            return
+        if self.decoder.buffered:
+            # The t3.5 timer runs from each byte's completion, as a UART driver restarts it
+            # at each character: this run's first byte (complete one character after it
+            # began; at once unpaced, where start == end) continues the frame only if it
+            # completed before that timer would fire. Deciding on the line times, not on
+            # when we were woken, frames the same bytes the same way however busy the host.
+            first_done = min(start + self.line.char_time, end)
+            if first_done >= self._last_end + self.silence:
+                self._close()                # the timer is late: that frame had ended
+            elif self.t15 is not None and start - self._last_end > self.t15:
+                self._broken = True          # SL §2.5.1.1: the frame is incomplete
+        self._last_end = max(self._last_end, end)
         self.decoder.feed(data)
-        self._drain()
-        if self.clock is not None and self.decoder.buffered:
-            if self._gap_timer is not None:
-                self._gap_timer.cancel()
-            self._gap_timer = self.clock.call_later(self.silence, self._gap)
+        if self.framing == "length":
+            self._frame_end = self.clock.now()
+            self._drain()
+            if not self.decoder.buffered:
+                return
+        self._arm_gap()
+
+    def _arm_gap(self) -> None:
+        if self._gap_timer is not None:
+            self._gap_timer.cancel()
+        self._gap_timer = self.clock.call_at(self._last_end + self.silence, self._gap)
 
     def _gap(self) -> None:
+        """t3.5 after the last byte heard. A byte already on its way (``port.next_due``)
+        that completed before the t3.5 ran out continues the frame (the relay may hold a
+        few bytes back, bench.scheduler): its delivery decides; looked at again every t3.5
+        in case it never comes (dropped, unplugged)."""
         self._gap_timer = None
-        self.decoder.gap()
-        self._drain()
+        probe = getattr(self.port, "next_due", None)
+        due = probe() if probe is not None else None
+        if due is not None and due < self._last_end + self.silence and self.clock is not None:
+            self._gap_timer = self.clock.call_at(self.clock.now() + self.silence, self._gap)
+            return
+        self._close()
 
-    def detach(self) -> None:
+    def _close(self) -> None:
+        """t3.5 of silence after the last byte: the segment is complete (or broken)."""
         if self._gap_timer is not None:
             self._gap_timer.cancel()
             self._gap_timer = None
-        super().detach()
+        if self._broken:
+            self._broken = False
+            if self.decoder.discard():
+                self.stats["broken_frames"] += 1
+        self.decoder.gap()
+        if self.framing == "silence":
+            self._frame_end = self._last_end + self.silence
+        else:
+            self._frame_end = self.clock.now() if self.clock is not None else 0.0
+        self._drain()
 
     def _drain(self) -> None:
         for frame in self.decoder.frames():
@@ -176,13 +297,31 @@ class ModbusIoDevice(Device):
         self._send(mb.encode_frame(module.unit, mb.encode_response(reply)))
 
     def _send(self, data: bytes) -> None:
+        """The reply leaves ``turnaround + reply_delay`` after the request's end: t3.5
+        after its last byte (framing silence), or when it was complete (framing length)."""
         self.stats["replies"] += 1
         if "bad_crc" in self.faults:
             data = data[:-2] + bytes(b ^ 0xFF for b in data[-2:])
-        if self.reply_delay > 0 and self.clock is not None:
-            self.clock.call_later(self.reply_delay, self._write, data)
-        else:
+        if self.clock is None:
             self._write(data)
+            return
+        at = self._frame_end + self.turnaround + self.reply_delay
+        if self._outbox:
+            at = max(at, self._outbox[-1][0])  # replies leave in order
+        elif at <= self.clock.now():
+            self._write(data)
+            return
+        self._outbox.append((at, data))
+        if self._reply_timer is None:
+            self._reply_timer = self.clock.call_at(at, self._flush)
+
+    def _flush(self) -> None:
+        self._reply_timer = None
+        now = self.clock.now() + TIMER_GRACE if self.clock is not None else float("inf")
+        while self._outbox and self._outbox[0][0] <= now:
+            self._write(self._outbox.popleft()[1])
+        if self._outbox and self.clock is not None:
+            self._reply_timer = self.clock.call_at(self._outbox[0][0], self._flush)
 
     def _write(self, data: bytes) -> None:
         if self.port is not None:

@@ -23,28 +23,16 @@ import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from core.checks import BAD, COORD_LIMIT, Checker, as_list, describe, identifier, mapping, number
 from emulators import physics
-from emulators.world import (
-    _BAD,
-    COORD_LIMIT,
-    Person,
-    Point,
-    Polygon,
-    Segment,
-    World,
-    _Checker,
-    _coord,
-    _describe,
-    _list,
-    _mapping,
-    _number,
-    _polygon,
-    _tuple,
-)
+from emulators.geometry import Person, Point, Polygon, Segment, polygon, segment
+
+if TYPE_CHECKING:
+    from emulators.world import World
 
 __all__ = [
     "KINDS",
@@ -128,6 +116,10 @@ def _segments_cross(a: Point, b: Point, c: Point, d: Point) -> bool:
 
 
 def _track_enters(track: Sequence[Point], area: Polygon) -> bool:
+    xmin, ymin, xmax, ymax = area.bounds
+    if max(x for x, _ in track) < xmin or min(x for x, _ in track) > xmax or \
+            max(y for _, y in track) < ymin or min(y for _, y in track) > ymax:
+        return False  # the track's box misses the area's: it cannot enter (the cheap test)
     if any(physics.point_in_polygon(x, y, area.points) for x, y in track):
         return True
     edges = area.edges()
@@ -135,13 +127,21 @@ def _track_enters(track: Sequence[Point], area: Polygon) -> bool:
                for a, b in itertools.pairwise(track) for e in edges)
 
 
-def motion(world: World, t: float, sensor: MotionSensor) -> int:
-    """1 if a walking person's centre was inside the area at some time in [t - hold, t]."""
-    for person in world.people:
+def motion(world: World, t: float, sensor: MotionSensor,
+           tracks: dict[tuple[int, float, float], list[Point]] | None = None) -> int:
+    """1 if a walking person's centre was inside the area at some time in [t - hold, t].
+    ``tracks`` keeps the walked polylines between calls at one instant (sensors with the
+    same ``hold`` share them)."""
+    tracks = {} if tracks is None else tracks
+    for i, person in enumerate(world.people):
         if (until := _walking_until(person)) == 0:
             continue  # never walks
         start, end = max(0.0, t - sensor.hold), min(t, until)
-        if start <= end and _track_enters(_track(person, start, end), sensor.area):
+        if start > end:
+            continue
+        if (key := (i, start, end)) not in tracks:
+            tracks[key] = _track(person, start, end)
+        if _track_enters(tracks[key], sensor.area):
             return 1
     return 0
 
@@ -184,16 +184,18 @@ class Sensors:
         self.rng = np.random.default_rng(seed)
         self.update()
 
-    def value(self, sensor: Sensor) -> Any:
+    def value(self, sensor: Sensor, tracks: dict | None = None) -> Any:
         w, t = self.world, self.world.t
         if isinstance(sensor, AnalogSensor):
             return analog(w, t, sensor, self.rng)
-        return {"motion": motion, "contact": contact, "actuator": actuator}[sensor.kind](
-            w, t, sensor)
+        if isinstance(sensor, MotionSensor):
+            return motion(w, t, sensor, tracks)
+        return {"contact": contact, "actuator": actuator}[sensor.kind](w, t, sensor)
 
     def update(self) -> None:
+        tracks: dict = {}  # the people's tracks at this instant, shared by the sensors
         for sensor in self.sensors:
-            self.world.signals[sensor.name] = self.value(sensor)
+            self.world.signals[sensor.name] = self.value(sensor, tracks)
 
     def tick(self, dt: float) -> None:
         self.update()
@@ -210,69 +212,55 @@ KINDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {  # kind -> (requir
 _SIGNAL_RE = re.compile(r"[A-Za-z0-9_.-]+")
 
 
-def _signal(ck: _Checker, v: Any, path: str) -> Any:
-    if not isinstance(v, str) or not v:
-        ck.err(path, f"expected a signal name, got {_describe(v)}")
-        return _BAD
-    if not _SIGNAL_RE.fullmatch(v):
-        ck.err(path, f"invalid signal name {v!r} (letters, digits, '_', '-' and '.' only)")
-        return _BAD
-    return v
+def _signal(ck: Checker, v: Any, path: str) -> Any:
+    return identifier(ck, v, path, "signal", _SIGNAL_RE, "letters, digits, '_', '-' and '.'")
 
 
-def _door(ck: _Checker, v: Any, path: str) -> Any:
-    d = _tuple(ck, v, path, ("x1", "y1", "x2", "y2"), (_coord,) * 4)
-    if d is not _BAD and d[:2] == d[2:]:
-        ck.err(path, "door has zero length")
-        return _BAD
-    return _BAD if d is _BAD else Segment(*d)
-
-
-def _one(ck: _Checker, item: Any, path: str) -> Any:
+def _one(ck: Checker, item: Any, path: str) -> Any:
     if item is not None and not isinstance(item, Mapping):
-        ck.err(path, f"expected a mapping, got {_describe(item)}")
-        return _BAD
+        ck.err(path, f"expected a mapping, got {describe(item)}")
+        return BAD
     item = item or {}
     kind = item.get("kind")
     if "kind" not in item:
         ck.err(path, "missing required key 'kind'")
-        return _BAD
+        return BAD
     if not isinstance(kind, str) or kind not in KINDS:
-        ck.err(f"{path}.kind", f"unknown sensor kind {_describe(kind)} "
+        ck.err(f"{path}.kind", f"unknown sensor kind {describe(kind)} "
                                f"(expected one of: {', '.join(KINDS)})")
-        return _BAD
+        return BAD
     required, optional = KINDS[kind]
-    got = _mapping(ck, item, path, ("name", "kind", *required, *optional), ("name", *required))
+    got = mapping(ck, item, path, ("name", "kind", *required, *optional), ("name", *required))
     if got is None or any(k not in got for k in ("name", *required)):
-        return _BAD
+        return BAD
     name = _signal(ck, got["name"], f"{path}.name")
     if kind == "motion":
-        area = _polygon(ck, got["area"], f"{path}.area")
-        hold = _number(ck, got.get("hold", DEFAULT_HOLD), f"{path}.hold", 0, 3600)
-        return _BAD if _BAD in (name, hold) or area is None else MotionSensor(name, area, hold)
+        area = polygon(ck, got["area"], f"{path}.area")
+        hold = number(ck, got.get("hold", DEFAULT_HOLD), f"{path}.hold", 0, 3600)
+        return BAD if BAD in (name, hold) or area is None else MotionSensor(name, area, hold)
     if kind == "contact":
-        door = _door(ck, got["door"], f"{path}.door")
-        r = _number(ck, got.get("r", DEFAULT_REACH), f"{path}.r", 0, COORD_LIMIT,
+        door = segment(ck, got["door"], f"{path}.door", "door")
+        r = number(ck, got.get("r", DEFAULT_REACH), f"{path}.r", 0, COORD_LIMIT,
                     lo_open=True)
-        return _BAD if _BAD in (name, door, r) else ContactSensor(name, door, r)
+        return BAD if BAD in (name, door, r) else ContactSensor(name, door, r)
     if kind == "analog":
-        value = _number(ck, got["value"], f"{path}.value", 0, ANALOG_MAX)
-        noise = _number(ck, got.get("noise", 0.0), f"{path}.noise", 0, ANALOG_MAX)
-        return _BAD if _BAD in (name, value, noise) else AnalogSensor(name, value, noise)
+        value = number(ck, got["value"], f"{path}.value", 0, ANALOG_MAX)
+        noise = number(ck, got.get("noise", 0.0), f"{path}.noise", 0, ANALOG_MAX)
+        return BAD if BAD in (name, value, noise) else AnalogSensor(name, value, noise)
     source = _signal(ck, got["from"], f"{path}.from")
-    if source is not _BAD and source == name:
+    if source is not BAD and source == name:
         ck.err(f"{path}.from", f"an actuator cannot copy its own signal {name!r}")
-        return _BAD
-    return _BAD if _BAD in (name, source) else ActuatorSensor(name, source)
+        return BAD
+    return BAD if BAD in (name, source) else ActuatorSensor(name, source)
 
 
-def check_sensors(ck: _Checker, data: Any) -> list[Sensor]:
+def check_sensors(ck: Checker, data: Any) -> list[Sensor]:
     """The ``sensors:`` list of a world, checked (problems go to ``ck``)."""
     out, seen = [], {}
-    for i, item in enumerate(_list(ck, data, ck.path("sensors")) or []):
+    for i, item in enumerate(as_list(ck, data, ck.path("sensors")) or []):
         path = ck.path(f"sensors[{i}]")
         sensor = _one(ck, item, path)
-        if sensor is _BAD:
+        if sensor is BAD:
             continue
         if sensor.name in seen:
             ck.err(f"{path}.name", f"duplicate sensor name {sensor.name!r} "

@@ -26,11 +26,10 @@ import re
 from dataclasses import dataclass
 from typing import Any, Iterator
 
+from core.checks import BAD, COORD_LIMIT, Checker, as_list, describe, mapping, number, point
 from core.errors import Problem
 from core.files import MAX_YAML_BYTES, UnreadableFile, read_text, read_yaml
 from core.numbers import Range
-from emulators.world import (_BAD, COORD_LIMIT, _Checker, _describe, _list, _mapping,
-                             _number, _point)
 
 MODELS = ("ntag213", "ntag215", "ntag216")  # as emulators.ntag (imported when tags exist)
 TAG_KEYS = ("uid", "at", "x", "y", "look", "pheromone", "memory", "model")
@@ -108,18 +107,18 @@ class TagList(list):
     file: str | None = None
 
 
-def check_tags(ck: _Checker, data: Any) -> TagList:
+def check_tags(ck: Checker, data: Any) -> TagList:
     out = TagList()
     path = ck.path("tags")
     if data is None:
         return out
     if isinstance(data, dict):
-        got = _mapping(ck, data, path, ("file",), ("file",))
+        got = mapping(ck, data, path, ("file",), ("file",))
         if got is None or "file" not in got:
             return out
         name = got["file"]
         if not isinstance(name, str) or not name:
-            ck.err(f"{path}.file", f"expected a file path, got {_describe(name)}")
+            ck.err(f"{path}.file", f"expected a file path, got {describe(name)}")
             return out
         out.extend(_check_file(ck, name, f"{path}.file"))
         out.file = os.path.abspath(name)
@@ -128,7 +127,7 @@ def check_tags(ck: _Checker, data: Any) -> TagList:
     return out
 
 
-def _check_file(ck: _Checker, name: str, where: str) -> list[PlacedTag]:
+def _check_file(ck: Checker, name: str, where: str) -> list[PlacedTag]:
     try:
         text = read_text(name, MAX_YAML_BYTES)
     except UnreadableFile as e:
@@ -139,76 +138,76 @@ def _check_file(ck: _Checker, name: str, where: str) -> list[PlacedTag]:
             ck.problems.append(Problem(name, e.line, "(document)", e.message))
         return []
     data, lines, problems = read_yaml(text, name)
-    fck = _Checker(name, lines, "")
+    fck = Checker(name, lines, "")
     fck.problems.extend(problems)
     out: list[PlacedTag] = []
     if data is not None or not problems:
-        got = _mapping(fck, data, "", FILE_KEYS, ("tags",))
+        got = mapping(fck, data, "", FILE_KEYS, ("tags",))
         if got is not None:
             model = got.get("model", "ntag213")
             if model not in MODELS:
                 fck.err("model", f"expected one of {', '.join(MODELS)}, got "
-                                 f"{_describe(model)}")
+                                 f"{describe(model)}")
                 model = "ntag213"
             out = _check_entries(fck, got.get("tags"), "tags", model, lambda i: f"tags[{i}]")
     ck.problems.extend(fck.problems)
     return out
 
 
-def _check_entries(ck: _Checker, data: Any, path: str, model: str,
+def _check_entries(ck: Checker, data: Any, path: str, model: str,
                    item_path: Any) -> list[PlacedTag]:
     from emulators.ntag import Ntag, user_pages
     out: list[PlacedTag] = []
     seen: dict[bytes, int] = {}
-    for i, item in enumerate(_list(ck, data, path) or []):
+    for i, item in enumerate(as_list(ck, data, path) or []):
         p = item_path(i)
-        got = _mapping(ck, item, p, TAG_KEYS, ("uid", "at"))
+        got = mapping(ck, item, p, TAG_KEYS, ("uid", "at"))
         if got is None or any(k not in got for k in ("uid", "at")):
             continue
         uid = got["uid"]
         if not isinstance(uid, str) or not _UID_RE.fullmatch(uid):
             ck.err(f"{p}.uid", f"expected 14 hex digits starting 04 (quoted if all digits), "
-                               f"got {_describe(uid)}")
-            uid = _BAD
+                               f"got {describe(uid)}")
+            uid = BAD
         else:
             uid = bytes.fromhex(uid)
-        at = _point(ck, got["at"], f"{p}.at")
+        at = point(ck, got["at"], f"{p}.at")
         m = got.get("model", model)
         if m not in MODELS:
-            ck.err(f"{p}.model", f"expected one of {', '.join(MODELS)}, got {_describe(m)}")
-            m = _BAD
+            ck.err(f"{p}.model", f"expected one of {', '.join(MODELS)}, got {describe(m)}")
+            m = BAD
         fields = [uid, at, m]
         memory = None
         if "memory" in got:
             memory = got["memory"]
             if not isinstance(memory, str) or not _HEX_RE.fullmatch(memory):
-                ck.err(f"{p}.memory", f"expected hex bytes, got {_describe(memory)}")
-                memory = _BAD
+                ck.err(f"{p}.memory", f"expected hex bytes, got {describe(memory)}")
+                memory = BAD
             else:
                 memory = bytes.fromhex(memory)
-                if m is not _BAD and len(memory) > user_pages(m) * 4:
+                if m is not BAD and len(memory) > user_pages(m) * 4:
                     ck.err(f"{p}.memory", f"{len(memory)} bytes do not fit the "
                                           f"{user_pages(m) * 4} bytes of a {m}")
-                    memory = _BAD
+                    memory = BAD
             fields.append(memory)
         else:
-            default = at if at is not _BAD else (0.0, 0.0)
-            cx = _number(ck, got.get("x", default[0]), f"{p}.x", -INT16, INT16)
-            cy = _number(ck, got.get("y", default[1]), f"{p}.y", -INT16, INT16)
+            default = at if at is not BAD else (0.0, 0.0)
+            cx = number(ck, got.get("x", default[0]), f"{p}.x", -INT16, INT16)
+            cy = number(ck, got.get("y", default[1]), f"{p}.y", -INT16, INT16)
             look = got.get("look")
             if look is not None:
-                look = _point(ck, look, f"{p}.look")
-                if look is not _BAD and not all(abs(c) <= INT16 for c in look):
+                look = point(ck, look, f"{p}.look")
+                if look is not BAD and not all(abs(c) <= INT16 for c in look):
                     ck.err(f"{p}.look", f"coordinates must be between -{INT16} and {INT16}")
-                    look = _BAD
+                    look = BAD
             pher = got.get("pheromone")
             if pher is not None and not PHEROMONE.takes(pher):
-                ck.err(f"{p}.pheromone", f"expected an integer 0..255, got {_describe(pher)}")
-                pher = _BAD
+                ck.err(f"{p}.pheromone", f"expected an integer 0..255, got {describe(pher)}")
+                pher = BAD
             elif pher is not None:
                 pher = PHEROMONE.check(pher)  # 200.0 is 200
             fields += [cx, cy, look, pher]
-        if _BAD in fields:
+        if BAD in fields:
             continue
         if uid in seen:
             ck.err(f"{p}.uid", f"duplicate tag uid {uid.hex().upper()} (first at "

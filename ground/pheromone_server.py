@@ -38,6 +38,7 @@ import serial
 from core.clock import Clock, MonotonicClock
 from core.errors import BenchError
 from core.files import find_data
+from core.hosting import Host, HostError, HostPort, parse_hosted
 from core.ports import open_port
 from core.stop import StopFlag
 from core.version import add_version
@@ -171,20 +172,63 @@ class Port(Protocol):
     def write(self, data: bytes) -> int | None: ...
 
 
+def answer(port: Port, service: PheromoneService, decoder: DleDecoder, data: bytes) -> None:
+    """Bytes read from ``port``: every frame they complete is handled, each reply written
+    at once (the thesis loop: ``parse_buffer`` … ``send_packet``, L8600-8630)."""
+    decoder.feed(data)
+    for frame in decoder.frames():
+        reply = service.handle(frame.payload)
+        if reply is not None:
+            port.write(reply)
+
+
 def serve(port: Port, service: PheromoneService, stop: StopFlag,
           decoder: DleDecoder | None = None) -> DleDecoder:
     """Answer frames from ``port`` until ``stop`` is requested; return the decoder."""
     decoder = decoder or DleDecoder()
     while not stop.requested:
         data = port.read(max(1, port.in_waiting))
-        if not data:
-            continue
-        decoder.feed(data)
-        for frame in decoder.frames():
-            reply = service.handle(frame.payload)
-            if reply is not None:
-                port.write(reply)
+        if data:
+            answer(port, service, decoder, data)
     return decoder
+
+
+class HostedServer:
+    """The server hosted by the bench (:mod:`core.hosting`): it answers as soon as bytes
+    arrive on its port, as :func:`serve` does when its blocking read returns."""
+
+    def __init__(self, port: HostPort, service: PheromoneService, name: str) -> None:
+        self.port, self.core, self.name = port, service, name
+        self.decoder = DleDecoder()
+
+    def start(self) -> None:
+        log.info("%s", describe(self.core, self.name))
+        self.port.on_data = self._readable
+
+    def _readable(self) -> None:
+        data = self.port.read(max(1, self.port.in_waiting))
+        if data:
+            answer(self.port, self.core, self.decoder, data)
+
+    def stop(self) -> None:
+        self.port.on_data = None
+        log.info("%s", summary(self.core, self.decoder))
+
+    def status(self) -> dict[str, object]:
+        c = self.core.counters
+        return {"queries": c.queries, "robots": len(c.robots), "malformed": c.malformed,
+                "frame_errors": self.decoder.stats.errors}
+
+
+def hosted(argv: list[str], host: Host) -> HostedServer:
+    """The server of ``argv`` (the command line of :func:`main`) on the bench's clock and
+    wire end (docs/pheromone_server.md, Hosted in the bench)."""
+    args = parse_hosted(build_parser(), argv)
+    try:
+        service = build(args, host.clock)
+    except (BenchError, ValueError) as e:
+        raise HostError(str(e)) from None
+    return HostedServer(host.open(args.port, args.baud), service, args.port)
 
 
 def summary(service: PheromoneService, decoder: DleDecoder) -> str:
@@ -195,7 +239,8 @@ def summary(service: PheromoneService, decoder: DleDecoder) -> str:
             f"({d.discarded_bytes} bytes discarded), {d.frames} frames")
 
 
-def parse_args(argv: list[str] | None) -> argparse.Namespace:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line, for :func:`main` and :func:`hosted` alike."""
     p = argparse.ArgumentParser(prog="python -m ground.pheromone_server",
                                 description="Answer pheromone queries on a radio port.")
     add_version(p)
@@ -227,7 +272,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--fault", choices=FAULTS, action="append", default=[],
                    help="testing only: behave as the thesis server does (repeatable)")
     p.add_argument("-v", "--verbose", action="store_true", help="log every query")
-    return p.parse_args(argv)
+    return p
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    return build_parser().parse_args(argv)
 
 
 def scale_arg(text: str) -> float | None:

@@ -5,42 +5,57 @@ goals on the radio (docs/decision.md).
         [--rid 1] [--map io-map.yaml] [--baud 9600] [--radio-baud 9600] [--cycle 0.05]
         [--timeout 0.2] [--report 10] [-v]
 
-Each cycle polls the modules as a MODBUS RTU master (pymodbus), latches the mapped points
-into I0-I15 / A0-A7 (:mod:`mcu.io_map`), ticks the VM's 10 ms timebase from the clock,
-runs one scan, writes O0-O15 to the mapped coils and sends every MOVE as a framed
+Each cycle polls the modules as a MODBUS RTU master, latches the mapped points into
+I0-I15 / A0-A7 (:mod:`mcu.io_map`), ticks the VM's 10 ms timebase from the clock, runs one
+scan, writes O0-O15 to the mapped coils and sends every MOVE as a framed
 :class:`~wires.radio.DefineTarget` on the radio. A robot that restarted and asks for its
 goal (:class:`~wires.radio.GoalRequest`, docs/radio.md, Goal recovery) gets the last
 DefineTarget sent to it again.
 
-Pure parts: :class:`DecisionCore` (VM + map: module values in, coils and moves out) and
-:class:`GoalKeeper` (radio bytes in, the goals to send again out); the I/O around them:
-:class:`ModbusIo` (polling, fault handling with back-off) and :func:`run`. ``SIGTERM`` or
-Ctrl-C ends the loop; a summary line (cycle time, polls, faults, moves) is logged every
-``--report`` seconds and on exit. A port that goes away (EIO, end of file) ends the
-program with one line and status 1, for the supervisor's on-failure restart
-(docs/decision.md, Faults).
+Pure parts: :class:`DecisionCore` (VM + map: module values in, coils and moves out),
+:class:`GoalKeeper` (radio bytes in, the goals to send again out), and the cycle as a
+sans-I/O script (:func:`cycle_script`, with :class:`ModbusIo`'s ``reading``/``writing``:
+polling, fault handling with back-off) that yields each MODBUS :class:`Transaction` and
+is sent its :class:`Answer` or :class:`Failure`. Two drivers execute that one script:
+
+* standalone (:func:`main`, :func:`run`): pymodbus's blocking serial client
+  (:class:`PymodbusMaster`) on a real port, a blocking loop on the monotonic clock;
+  ``SIGTERM`` or Ctrl-C ends it;
+* hosted by the bench (:func:`hosted`, :mod:`core.hosting`): the same argv, parser and
+  core; an :class:`RtuMaster` (:mod:`wires.modbus_rtu`, t3.5 between transactions, the
+  reply timeout on the bench's clock) on the bench's port, the cycles as timers
+  (:class:`HostedDecision`).
+
+A summary line (cycle time, polls, faults, moves) is logged every ``--report`` seconds
+and at the end. A port that goes away (EIO, end of file) ends the program with one line
+(standalone: status 1, for the supervisor's on-failure restart; docs/decision.md, Faults).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
+import math
 import sys
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Generator, Iterable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeAlias, TypeVar
 
 import serial
 from pymodbus.exceptions import ModbusException
 
-from core.clock import MonotonicClock
+from core.clock import MonotonicClock, Timer
 from core.files import find_data
+from core.hosting import Host, HostClock, HostError, HostPort, parse_hosted
+from core.line import LineSettings
 from core.ports import open_port
 from core.stop import StopFlag
 from core.version import add_version
 from mcu.io_map import IoMap, MapError, Point, load_map
 from mcu.rdpl.compiler import CompileError, compile_program
 from mcu.rdpl.vm import Machine, MoveCommand, ProgramError, TickSource
+from wires import modbus_rtu as mb
 from wires import radio
 from wires.base import FrameError
 from wires.dle import DleDecoder
@@ -85,6 +100,7 @@ class DecisionCore:
 
     def __init__(self, program: bytes, io_map: IoMap, clock: Clock, **machine: Any) -> None:
         self.machine = Machine(program, **machine)
+        self.program = bytes(program)
         self.map = io_map
         self.ticks = TickSource(clock)
         self.values: dict[Point, int] = {}
@@ -179,7 +195,7 @@ class GoalKeeper:
         return due
 
 
-# --- MODBUS polling with fault handling ---------------------------------------------------------
+# --- MODBUS polling with fault handling: scripts of transactions, no I/O -------------------------
 
 def runs(points: Iterable[Point]) -> list[tuple[int, str, int, int]]:
     """Contiguous requests covering ``points``: (module, table, first address, count)."""
@@ -193,12 +209,86 @@ def runs(points: Iterable[Point]) -> list[tuple[int, str, int, int]]:
     return out
 
 
-_READERS = {"di": "read_discrete_inputs", "coil": "read_coils", "ir": "read_input_registers",
-            "hr": "read_holding_registers"}
+#: The read function of each map table (MODBUS Application Protocol V1.1b3, §6.1-6.4).
+READ_FUNCTIONS = {"coil": mb.READ_COILS, "di": mb.READ_DISCRETE_INPUTS,
+                  "hr": mb.READ_HOLDING, "ir": mb.READ_INPUT}
+_BIT_FUNCTIONS = (mb.READ_COILS, mb.READ_DISCRETE_INPUTS)
 
 
-class CommError(Exception):
-    """A module did not answer, or answered with an error."""
+@dataclass(frozen=True, slots=True)
+class Transaction:
+    """One MODBUS request of a cycle, for a driver to execute: read ``count`` items with
+    ``function`` (FC 01/02/03/04) from ``address`` of server ``module``, or write ``values``
+    to its coils from ``address`` (FC 0F; ``count`` is their number)."""
+
+    module: int
+    function: int
+    address: int
+    count: int
+    values: tuple[bool, ...] = ()
+
+    @classmethod
+    def read(cls, module: int, table: str, address: int, count: int) -> Transaction:
+        return cls(module, READ_FUNCTIONS[table], address, count)
+
+    @classmethod
+    def write_coils(cls, module: int, address: int, values: Iterable[bool]) -> Transaction:
+        values = tuple(bool(v) for v in values)
+        return cls(module, mb.WRITE_COILS, address, len(values), values)
+
+    @property
+    def bits(self) -> bool:
+        """A read of bits (FC 01/02), whose reply data are 0/1."""
+        return self.function in _BIT_FUNCTIONS
+
+    def request(self) -> mb.Request:
+        """The request PDU as :mod:`wires.modbus_rtu` encodes it."""
+        if self.function == mb.WRITE_COILS:
+            return mb.WriteCoils(self.address, self.values)
+        return mb.ReadRequest(self.function, self.address, self.count)
+
+    def adu(self) -> bytes:
+        """The RTU frame on the wire: address, PDU, CRC (serial line V1.02, §2.5.1)."""
+        return mb.encode_frame(self.module, mb.encode_request(self.request()))
+
+    def __str__(self) -> str:
+        return mb.annotate(mb.Frame(self.module, mb.encode_request(self.request())))
+
+
+@dataclass(frozen=True, slots=True)
+class Answer:
+    """A transaction's good reply: the bits (0/1, possibly padded to whole bytes) or the
+    registers read, nothing for a write."""
+
+    data: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class Failure:
+    """A transaction that got no good reply (a timeout, an exception response, a line
+    error); ``reason`` goes in the comm-fault line."""
+
+    reason: str
+
+
+Outcome: TypeAlias = Answer | Failure
+T = TypeVar("T")
+#: A sans-I/O script: yields each :class:`Transaction`, is sent its :class:`Outcome`, and
+#: returns its result. Both drivers execute the same scripts (docs/decision.md).
+Script: TypeAlias = Generator[Transaction, Outcome, T]
+
+
+def run_script(script: Script[T], execute: Callable[[Transaction], Outcome]) -> T:
+    """Drive ``script`` to its end, each transaction executed by the blocking ``execute``
+    (the standalone driver); what ``execute`` raises (:class:`PortGone`) ends the script."""
+    with contextlib.closing(script):
+        outcome: Outcome | None = None
+        try:
+            while True:
+                transaction = script.send(outcome)  # type: ignore[arg-type]
+                outcome = execute(transaction)
+        except StopIteration as done:
+            return done.value
 
 
 @dataclass
@@ -220,19 +310,24 @@ class IoStats:
 
 
 class ModbusIo:
-    """The MODBUS master side: reads the mapped points, writes the coils.
+    """The MODBUS master's logic: reads the mapped points, writes the coils.
 
-    ``client`` is anything with pymodbus's sync calls (``read_discrete_inputs``,
-    ``read_coils``, ``read_input_registers``, ``read_holding_registers``, ``write_coils``,
-    each with ``count=`` / ``device_id=``). A module whose request fails is *faulted*: the
-    fault is logged once, its points keep their last values, it is skipped until its retry
-    time (back-off doubling from one cycle to :data:`BACKOFF_MAX`) and its recovery is
-    logged. Coils are written when they change, and again after a module recovers.
+    :meth:`reading` and :meth:`writing` are scripts (:data:`Script`): they yield the
+    cycle's transactions and take their outcomes, so one logic serves both drivers. A
+    module whose request fails is *faulted*: the fault is logged once, its points keep
+    their last values, it is skipped until its retry time (back-off doubling from one
+    cycle to :data:`BACKOFF_MAX`) and its recovery is logged. Coils are written when they
+    change, and again after a module recovers.
+
+    ``client`` (standalone) is anything with pymodbus's sync calls, executed by a
+    :class:`PymodbusMaster`: :meth:`read` and :meth:`write` run the scripts on it. Hosted,
+    ``client`` is None and an :class:`RtuMaster` executes the scripts on the bench's clock.
     """
 
-    def __init__(self, client: Any, io_map: IoMap, clock: Clock, cycle: float,
+    def __init__(self, client: Any, io_map: IoMap, clock: Clock | HostClock, cycle: float,
                  name: str = "modbus") -> None:
         self.client = client
+        self.master = PymodbusMaster(client, name) if client is not None else None
         self.name = name
         self.map = io_map
         self.clock = clock
@@ -250,24 +345,6 @@ class ModbusIo:
     def _due(self, module: int, now: float) -> bool:
         s = self.modules[module]
         return not s.faulted or now >= s.retry_at
-
-    def _call(self, fn: Callable[..., Any], *args: Any, **kw: Any) -> Any:
-        try:
-            reply = fn(*args, **kw)
-        except (ModbusException, ValueError, *PORT_ERRORS) as e:  # a silent or broken line
-            self._check_port(e)
-            raise CommError(str(e) or type(e).__name__) from None
-        if reply is None or reply.isError():
-            raise CommError(f"error reply {reply}")
-        return reply
-
-    def _check_port(self, error: BaseException) -> None:
-        """:class:`PortGone` if ``error`` left the port closed for good: pymodbus closes
-        its port on an I/O error (EIO from a vanished pty or USB adapter) and reopens it
-        on the next request; a port it cannot reopen is gone, not a silent module."""
-        if getattr(self.client, "connected", True) or self.client.connect():
-            return
-        raise PortGone(f"{self.name}: the port is gone ({error})")
 
     def _fail(self, module: int, reason: str, now: float) -> None:
         s = self.modules[module]
@@ -290,47 +367,284 @@ class ModbusIo:
             for point in [p for p in self.written if p.module == module]:
                 del self.written[point]  # rewrite its coils
 
-    def read(self) -> dict[Point, int]:
-        """The values of the points that could be read this cycle."""
+    def _transact(self, transaction: Transaction) -> Generator[Transaction, Outcome,
+                                                                Answer | None]:
+        """Script: one transaction and its bookkeeping (fault, back-off, recovery); the
+        answer, or None if it failed (a reply with fewer items than asked is a failure)."""
+        outcome = yield transaction
+        if isinstance(outcome, Answer) and transaction.function != mb.WRITE_COILS \
+                and len(outcome.data) < transaction.count:
+            outcome = Failure(f"reply with {len(outcome.data)} of {transaction.count} items")
+        if isinstance(outcome, Failure):
+            self._fail(transaction.module, outcome.reason, self.clock.now())
+            return None
+        self._ok(transaction.module, self.clock.now())
+        return outcome
+
+    def reading(self) -> Script[dict[Point, int]]:
+        """Script: the values of the points that could be read this cycle, one request per
+        run of consecutive addresses of one table of one module."""
         values: dict[Point, int] = {}
         failed: set[int] = set()
         for module, table, first, count in self.reads:
-            now = self.clock.now()
-            if module in failed or not self._due(module, now):
+            if module in failed or not self._due(module, self.clock.now()):
                 continue
-            fn = getattr(self.client, _READERS[table])
-            try:
-                reply = self._call(fn, first, count=count, device_id=module)
-            except CommError as e:
-                self._fail(module, str(e), self.clock.now())
+            answer = yield from self._transact(Transaction.read(module, table, first, count))
+            if answer is None:
                 failed.add(module)
                 continue
-            self._ok(module, self.clock.now())
-            data = reply.bits if table in ("di", "coil") else reply.registers
             for k in range(count):
-                values[Point(module, table, first + k)] = int(data[k])
+                values[Point(module, table, first + k)] = int(answer.data[k])
         return values
 
-    def write(self, coils: dict[Point, bool]) -> None:
-        """Write the coils that changed (or were never written) to answering modules."""
+    def writing(self, coils: dict[Point, bool]) -> Script[None]:
+        """Script: write the coils that changed (or were never written) to answering
+        modules, one FC 0F request per run of consecutive coils."""
         changed = {p: v for p, v in coils.items() if self.written.get(p) != v}
         if not changed:
             return
         failed: set[int] = set()
         for module, _table, first, count in runs(changed):
-            now = self.clock.now()
-            if module in failed or not self._due(module, now):
+            if module in failed or not self._due(module, self.clock.now()):
                 continue
             values = [changed[Point(module, "coil", first + k)] for k in range(count)]
-            try:
-                self._call(self.client.write_coils, first, values, device_id=module)
-            except CommError as e:
-                self._fail(module, str(e), self.clock.now())
+            answer = yield from self._transact(Transaction.write_coils(module, first, values))
+            if answer is None:
                 failed.add(module)
                 continue
-            self._ok(module, self.clock.now())
             for k in range(count):
                 self.written[Point(module, "coil", first + k)] = values[k]
+
+    def read(self) -> dict[Point, int]:
+        """:meth:`reading`, executed by the pymodbus client (blocking)."""
+        return run_script(self.reading(), self.sync_master())
+
+    def write(self, coils: dict[Point, bool]) -> None:
+        """:meth:`writing`, executed by the pymodbus client (blocking)."""
+        run_script(self.writing(coils), self.sync_master())
+
+    def sync_master(self) -> PymodbusMaster:
+        """The pymodbus executor (standalone); RuntimeError on a hosted line."""
+        if self.master is None:
+            raise RuntimeError(f"{self.name}: no client: a hosted line runs its scripts on "
+                               "an RtuMaster")
+        return self.master
+
+
+# --- the executors: pymodbus (standalone), an RTU master on the bench's clock (hosted) ----------
+
+_CLIENT_CALLS = {mb.READ_COILS: "read_coils", mb.READ_DISCRETE_INPUTS: "read_discrete_inputs",
+                 mb.READ_HOLDING: "read_holding_registers",
+                 mb.READ_INPUT: "read_input_registers"}
+
+
+class PymodbusMaster:
+    """Executes each :class:`Transaction` with pymodbus's synchronous client (the real,
+    third-party master of the standalone program), blocking until its reply or timeout.
+
+    A client error (a timeout, a broken line) or an error reply is a :class:`Failure`; an
+    error that left the port closed for good is :class:`PortGone`.
+    """
+
+    def __init__(self, client: Any, name: str = "modbus") -> None:
+        self.client = client
+        self.name = name
+
+    def __call__(self, transaction: Transaction) -> Outcome:
+        t = transaction
+        try:
+            if t.function == mb.WRITE_COILS:
+                reply = self.client.write_coils(t.address, list(t.values), device_id=t.module)
+            else:
+                call = getattr(self.client, _CLIENT_CALLS[t.function])
+                reply = call(t.address, count=t.count, device_id=t.module)
+        except (ModbusException, ValueError, *PORT_ERRORS) as e:  # a silent or broken line
+            self._check_port(e)
+            return Failure(str(e) or type(e).__name__)
+        if reply is None or reply.isError():
+            return Failure(f"error reply {reply}")
+        if t.function == mb.WRITE_COILS:
+            return Answer()
+        return Answer(tuple(int(v) for v in (reply.bits if t.bits else reply.registers)))
+
+    def _check_port(self, error: BaseException) -> None:
+        """:class:`PortGone` if ``error`` left the port closed for good: pymodbus closes
+        its port on an I/O error (EIO from a vanished pty or USB adapter) and reopens it
+        on the next request; a port it cannot reopen is gone, not a silent module."""
+        if getattr(self.client, "connected", True) or self.client.connect():
+            return
+        raise PortGone(f"{self.name}: the port is gone ({error})")
+
+
+EXCEPTION_NAMES = {mb.ILLEGAL_FUNCTION: "illegal function",
+                   mb.ILLEGAL_DATA_ADDRESS: "illegal data address",
+                   mb.ILLEGAL_DATA_VALUE: "illegal data value",
+                   mb.SERVER_DEVICE_FAILURE: "server device failure"}
+
+
+class RtuMaster:
+    """Executes each :class:`Transaction` on a bench port without blocking: the MODBUS RTU
+    master of the hosted program, on the bench's clock.
+
+    :meth:`begin` sends the request (:mod:`wires.modbus_rtu`) once the line has been
+    silent for t3.5 (:func:`wires.modbus_rtu.rtu_timing` of the port's baud, 8N1: 3.5
+    characters, 1.75 ms above 19200 baud; MODBUS over Serial Line V1.02, §2.5.1.1): after
+    the previous reply's last byte, and after the end of our own previous request,
+    then feeds the bytes that arrive (``port.on_data``) to an :class:`~wires.modbus_rtu.
+    RtuDecoder` until the reply to that request is complete, or ``timeout`` expires on the
+    clock (the reply timeout of §2.4.1, counted from the request's write, as pymodbus
+    counts it; no retries). ``done`` is then called, on the clock, with the
+    :class:`Answer` or :class:`Failure` (or :class:`PortGone` if the port failed).
+
+    Frames that are not the reply (another server's address or function) are ignored;
+    bytes heard with no request out, and any left over before a request, are dropped,
+    as pymodbus drops them. A t3.5 silence inside a reply closes the decoder's segment
+    (its resync rule), so a garbled reply costs its timeout, not the next one.
+    """
+
+    def __init__(self, port: HostPort, clock: HostClock, timeout: float,
+                 name: str = "modbus") -> None:
+        self.port, self.clock, self.timeout, self.name = port, clock, timeout, name
+        timing = mb.rtu_timing(LineSettings(port.baudrate))
+        self.char_time = timing.char
+        self.silence = timing.t35  # t3.5: the silence a master leaves between frames
+        self.decoder = mb.RtuDecoder("response")
+        self.quiet_at = -math.inf  # the earliest time of the next request (t3.5 of silence)
+        self.requests = 0          # requests written
+        self._transaction: Transaction | None = None
+        self._done: Callable[[Outcome | PortGone], None] | None = None
+        self._sent = False         # the request is out: what arrives may be its reply
+        self._epoch = 0            # counts finished transactions
+        self._send_timer: Timer | None = None
+        self._reply_timer: Timer | None = None
+        self._gap_timer: Timer | None = None
+        port.on_data = self._on_data
+
+    @property
+    def busy(self) -> bool:
+        """A transaction is under way."""
+        return self._transaction is not None
+
+    def begin(self, transaction: Transaction, done: Callable[[Outcome | PortGone], None]
+              ) -> None:
+        """Start ``transaction``; ``done(outcome)`` is called once it is over."""
+        if self._transaction is not None:
+            raise RuntimeError(f"{self.name}: one transaction at a time")
+        self._transaction, self._done, self._sent = transaction, done, False
+        self._send_timer = self.clock.call_at(max(self.clock.now(), self.quiet_at), self._send)
+
+    def cancel(self) -> None:
+        """Abandon the transaction under way (the program stops): no ``done`` call."""
+        self._cancel_timers()
+        self._transaction = self._done = None
+        self._sent = False
+        self._epoch += 1
+
+    def _send(self) -> None:
+        self._send_timer = None
+        transaction = self._transaction
+        assert transaction is not None
+        frame = transaction.adu()
+        epoch = self._epoch
+        try:
+            stale = self._take()
+            if stale:
+                log.debug("%s: %d stale bytes dropped before a request", self.name,
+                          len(stale))
+            # ready for the reply before writing: a port may deliver it within write()
+            self.decoder = mb.RtuDecoder("response")  # the hunt for this reply starts afresh
+            self._sent = True
+            self.requests += 1
+            self.quiet_at = self.clock.now() + len(frame) * self.char_time + self.silence
+            self.port.write(frame)
+        except PORT_ERRORS as e:
+            self._finish(PortGone(f"{self.name}: the port is gone ({e})"))
+            return
+        if self._epoch == epoch:  # not over yet (a reply within write() ends it)
+            self._reply_timer = self.clock.call_later(self.timeout, self._expired)
+
+    def _take(self) -> bytes:
+        """Everything the port has buffered."""
+        data = b""
+        while chunk := self.port.read(READ_CHUNK):
+            data += chunk
+        return data
+
+    def _on_data(self) -> None:
+        try:
+            data = self._take()
+        except PORT_ERRORS as e:
+            if self._transaction is not None:
+                self._finish(PortGone(f"{self.name}: the port is gone ({e})"))
+            return
+        if not data:
+            return
+        self.quiet_at = max(self.quiet_at, self.clock.now() + self.silence)
+        if not self._sent:
+            log.debug("%s: %d bytes with no request out, dropped", self.name, len(data))
+            return
+        self.decoder.feed(data)
+        if self._drain():
+            return
+        if self._gap_timer is not None:
+            self._gap_timer.cancel()
+        self._gap_timer = self.clock.call_later(self.silence, self._gap) \
+            if self.decoder.buffered else None
+
+    def _gap(self) -> None:
+        """t3.5 without a byte: whatever is buffered is one finished segment."""
+        self._gap_timer = None
+        self.decoder.gap()
+        self._drain()
+
+    def _drain(self) -> bool:
+        """Finish the transaction if its reply has been decoded; True if it has."""
+        for frame in self.decoder.frames():
+            outcome = self._reply(frame)
+            if outcome is not None:
+                self._finish(outcome)
+                return True
+        return False
+
+    def _reply(self, frame: mb.Frame) -> Outcome | None:
+        """The outcome ``frame`` gives the transaction under way (None: not its reply)."""
+        t = self._transaction
+        assert t is not None
+        if frame.unit != t.module or frame.function & 0x7F != t.function:
+            log.debug("%s: not the reply to %s: %s", self.name, t, mb.annotate(frame))
+            return None
+        try:
+            reply = mb.decode_response(frame.pdu)
+        except FrameError as e:
+            return Failure(f"malformed reply ({e})")
+        if isinstance(reply, mb.ExceptionReply):
+            name = EXCEPTION_NAMES.get(reply.code, "exception")
+            return Failure(f"exception response {reply.code:02X} ({name}) to "
+                           f"FC{reply.function:02X}")
+        if isinstance(reply, mb.BitsReply):
+            return Answer(tuple(map(int, reply.bits)))
+        if isinstance(reply, mb.RegistersReply):
+            return Answer(reply.values)
+        if isinstance(reply, mb.WriteReply) and (reply.address, reply.value) == \
+                (t.address, t.count):
+            return Answer()
+        return Failure(f"reply that does not match the request: {mb.annotate(frame)}")
+
+    def _expired(self) -> None:
+        self._reply_timer = None
+        self._finish(Failure(f"no response within {self.timeout:g} s"))
+
+    def _cancel_timers(self) -> None:
+        for timer in (self._send_timer, self._reply_timer, self._gap_timer):
+            if timer is not None:
+                timer.cancel()
+        self._send_timer = self._reply_timer = self._gap_timer = None
+
+    def _finish(self, outcome: Outcome | PortGone) -> None:
+        done = self._done
+        self.cancel()
+        if done is not None:
+            done(outcome)
 
 
 # --- the cycle ------------------------------------------------------------------------------------
@@ -399,40 +713,14 @@ class Radio:
             raise PortGone(f"{self.name}: the port is gone ({e})") from None
 
 
-def run(core: DecisionCore, io: ModbusIo, radio_port: RadioPort, rid: int, clock: Clock,
-        stop: StopFlag, cycle: float, report: float = 10.0,
-        keeper: GoalKeeper | None = None, radio_name: str = "radio") -> CycleStats:
-    """Cycle until ``stop``: hear the radio, poll, scan, write the coils, send the moves
-    and the goals asked for again; sleep the rest of ``cycle``. A port gone ends the loop
-    with ``port_gone`` set. Returns the measured cycle statistics."""
-    stats = CycleStats()
-    keeper = keeper if keeper is not None else GoalKeeper()
-    line = Radio(radio_port, radio_name)
-    next_report = clock.now() + report
-    while not stop.requested:
-        started = clock.now()
-        try:
-            _cycle(core, io, line, rid, keeper, stats)
-        except PortGone as e:
-            log.error("%s; exiting", e)
-            stats.port_gone = str(e)
-            break
-        now = clock.now()
-        stats.add(now - started)
-        if report > 0 and now >= next_report:
-            log.info("%s", summary(stats, io))
-            stats.window.clear()
-            next_report = now + report
-        clock.sleep(cycle - (clock.now() - started))
-    return stats
-
-
-def _cycle(core: DecisionCore, io: ModbusIo, line: Radio, rid: int, keeper: GoalKeeper,
-           stats: CycleStats) -> None:
-    """One cycle's I/O and scan (docs/decision.md, The cycle)."""
+def cycle_script(core: DecisionCore, io: ModbusIo, line: Radio, rid: int, keeper: GoalKeeper,
+                 stats: CycleStats) -> Script[None]:
+    """One cycle's I/O and scan as a script (docs/decision.md, The cycle): hear the radio,
+    poll, scan, write the coils, send the moves and the goals asked for again. Its MODBUS
+    traffic is yielded; the radio port is non-blocking and used directly."""
     keeper.hear(line.read())  # GoalRequests, and the reports that end a goal
-    coils, moves = core.step(io.read())
-    io.write(coils)
+    coils, moves = core.step((yield from io.reading()))
+    yield from io.writing(coils)
     sent = targets(moves, rid)
     for target in sent:
         keeper.sent(target)
@@ -444,6 +732,52 @@ def _cycle(core: DecisionCore, io: ModbusIo, line: Radio, rid: int, keeper: Goal
     line.send([*sent, *again])
     stats.moves += len(sent)
     stats.resent += len(again)
+
+
+class Pacer:
+    """The loop's timing, for both drivers: each cycle starts ``cycle`` s after the
+    previous one started (at once if that one overran), its time is measured, and a
+    summary line is logged every ``report`` s (0: none)."""
+
+    def __init__(self, stats: CycleStats, io: ModbusIo, cycle: float, report: float,
+                 now: float) -> None:
+        self.stats, self.io, self.cycle, self.report = stats, io, cycle, report
+        self.next_report = now + report
+
+    def finished(self, started: float, now: float) -> float:
+        """A cycle that started at ``started`` ended at ``now``: when the next one starts."""
+        self.stats.add(now - started)
+        if self.report > 0 and now >= self.next_report:
+            log.info("%s", summary(self.stats, self.io))
+            self.stats.window.clear()
+            self.next_report = now + self.report
+        return max(now, started + self.cycle)
+
+    def gone(self, error: PortGone) -> None:
+        """The loop ends on a vanished port: one line (docs/decision.md, Faults)."""
+        log.error("%s; exiting", error)
+        self.stats.port_gone = str(error)
+
+
+def run(core: DecisionCore, io: ModbusIo, radio_port: RadioPort, rid: int, clock: Clock,
+        stop: StopFlag, cycle: float, report: float = 10.0,
+        keeper: GoalKeeper | None = None, radio_name: str = "radio") -> CycleStats:
+    """The standalone driver: cycle until ``stop``, each :func:`cycle_script` executed by
+    ``io``'s pymodbus client, sleeping the rest of ``cycle``. A port gone ends the loop
+    with ``port_gone`` set. Returns the measured cycle statistics."""
+    stats = CycleStats()
+    keeper = keeper if keeper is not None else GoalKeeper()
+    line = Radio(radio_port, radio_name)
+    pacer = Pacer(stats, io, cycle, report, clock.now())
+    while not stop.requested:
+        started = clock.now()
+        try:
+            run_script(cycle_script(core, io, line, rid, keeper, stats), io.sync_master())
+        except PortGone as e:
+            pacer.gone(e)
+            break
+        clock.sleep(pacer.finished(started, clock.now()) - clock.now())
+    return stats
 
 
 def load_program(path: str) -> bytes:
@@ -467,11 +801,59 @@ def load_program(path: str) -> bytes:
         raise OSError(f"{path}: {e.message}") from None
 
 
+
+class SetupError(Exception):
+    """The program, the map or the binary cannot be loaded: ``lines`` are the messages
+    (``file:line: message`` for a map or a source), logged one each by :func:`main`."""
+
+    def __init__(self, lines: list[str]) -> None:
+        super().__init__("; ".join(lines))
+        self.lines = lines
+
+
+def build_core(args: argparse.Namespace, clock: Clock | HostClock) -> DecisionCore:
+    """The core that ``args`` configure (``--program``, ``--map``) on ``clock``, for both
+    drivers; :class:`SetupError` with the messages the program exits with."""
+    try:
+        program = load_program(args.program)
+        io_map = load_map(args.map)
+        return DecisionCore(program, io_map, clock)
+    except MapError as e:
+        raise SetupError(list(e.messages)) from None
+    except CompileError as e:
+        raise SetupError(str(e).splitlines()) from None
+    except ProgramError as e:
+        raise SetupError([f"{args.program}: {e}"]) from None
+    except OSError as e:  # a file that cannot be read (load_program names it)
+        raise SetupError([str(e)]) from None
+
+
+def banner(args: argparse.Namespace, core: DecisionCore) -> str:
+    """The line the program starts with."""
+    return (f"running {args.program} ({len(core.program)} bytes): modbus "
+            f"{args.modbus} at {args.baud} baud, modules "
+            f"{', '.join(map(str, core.map.modules())) or 'none'}, radio {args.radio}, "
+            f"rid {args.rid}, cycle {args.cycle:g} s")
+
+
 # --- command line ---------------------------------------------------------------------------------
 
-def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m mcu.decision",
-                                description="Run an RDPL program against MODBUS I/O modules.")
+class _Parser(argparse.ArgumentParser):
+    """The parser, with the checks argparse cannot express (so a hosted parse has them)."""
+
+    def parse_args(self, args: Any = None, namespace: Any = None) -> argparse.Namespace:
+        ns = super().parse_args(args, namespace)
+        if not 0 <= ns.rid <= 255:
+            self.error("--rid: expected 0..255")
+        if ns.cycle <= 0 or ns.timeout <= 0 or ns.report < 0:
+            self.error("--cycle and --timeout must be > 0, --report >= 0")
+        return ns
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of both the standalone and the hosted program."""
+    p = _Parser(prog="python -m mcu.decision",
+                description="Run an RDPL program against MODBUS I/O modules.")
     add_version(p)
     p.add_argument("--program", required=True,
                    help="RDPL binary (rdplc), or an .src file compiled at start")
@@ -489,12 +871,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--report", type=float, default=10.0,
                    help="seconds between summary lines; 0: only on exit (default 10)")
     p.add_argument("-v", "--verbose", action="store_true", help="log at debug level")
-    args = p.parse_args(argv)
-    if not 0 <= args.rid <= 255:
-        p.error("--rid: expected 0..255")
-    if args.cycle <= 0 or args.timeout <= 0 or args.report < 0:
-        p.error("--cycle and --timeout must be > 0, --report >= 0")
-    return args
+    return p
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    return build_parser().parse_args(argv)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -506,20 +887,11 @@ def main(argv: list[str] | None = None) -> int:
 
     clock = MonotonicClock()
     try:
-        program = load_program(args.program)
-        io_map = load_map(args.map)
-        core = DecisionCore(program, io_map, clock)
+        core = build_core(args, clock)
         radio_port = open_port(args.radio, args.radio_baud, timeout=0)
-    except MapError as e:
-        for line in e.messages:
+    except SetupError as e:
+        for line in e.lines:
             log.error("%s", line)
-        return 1
-    except CompileError as e:
-        for line in str(e).splitlines():
-            log.error("%s", line)
-        return 1
-    except ProgramError as e:
-        log.error("%s: %s", args.program, e)
         return 1
     except PORT_ERRORS as e:
         log.error("%s", e)
@@ -530,23 +902,143 @@ def main(argv: list[str] | None = None) -> int:
         log.error("%s: cannot open the MODBUS line", args.modbus)
         radio_port.close()
         return 1
-    io = ModbusIo(client, io_map, clock, args.cycle, name=f"modbus {args.modbus}")
+    io = ModbusIo(client, core.map, clock, args.cycle, name=f"modbus {args.modbus}")
     stop = StopFlag().install()
-    log.info("running %s (%d bytes): modbus %s at %d baud, modules %s, radio %s, rid %d, "
-             "cycle %g s", args.program, len(program), args.modbus, args.baud,
-             ", ".join(map(str, io_map.modules())) or "none", args.radio, args.rid,
-             args.cycle)
+    log.info("%s", banner(args, core))
     try:
         stats = run(core, io, radio_port, args.rid, clock, stop, args.cycle, args.report,
                     radio_name=f"radio {args.radio}")
     finally:
-        for port in (client, radio_port):
-            try:
-                port.close()
-            except PORT_ERRORS:
-                pass  # a port already gone: nothing to close
+        _close(client, radio_port)
     log.info("%s", summary(stats, io, last=True))
     return 1 if stats.port_gone else 0
+
+
+def _close(*ports: Any) -> None:
+    for port in ports:
+        try:
+            port.close()
+        except PORT_ERRORS:
+            pass  # a port already gone: nothing to close
+
+
+# --- hosted by the bench (core.hosting) -----------------------------------------------------------
+
+class HostedDecision:
+    """The decision MCU hosted by the bench (:mod:`core.hosting`): the standalone
+    program's core, logic and timing, driven by timers on ``clock``.
+
+    Each cycle is the same :func:`cycle_script` as :func:`run`'s; its transactions are
+    executed one after the other by an :class:`RtuMaster` on the MODBUS port, the script
+    resumed with each outcome; the next cycle starts ``cycle`` s after this one started
+    (:class:`Pacer`). A port gone ends the program with its line, as it ends the
+    standalone one; :meth:`stop` (SIGTERM) logs the final summary.
+    """
+
+    def __init__(self, core: DecisionCore, io: ModbusIo, master: RtuMaster,
+                 radio_port: HostPort, rid: int, clock: HostClock, cycle: float,
+                 report: float, *, radio_name: str = "radio", banner: str = "") -> None:
+        self.core, self.io, self.master, self.clock = core, io, master, clock
+        self.radio_port, self.rid, self.cycle, self.report = radio_port, rid, cycle, report
+        self.banner = banner
+        self.line = Radio(radio_port, radio_name)
+        self.keeper = GoalKeeper()
+        self.stats = CycleStats()
+        self.pacer = Pacer(self.stats, io, cycle, report, clock.now())
+        self.running = False
+        self.ended = False
+        self._timer: Timer | None = None
+        self._script: Script[None] | None = None
+        self._started = 0.0
+
+    def start(self) -> None:
+        if self.running or self.ended:
+            return
+        log.info("%s", self.banner)
+        now = self.clock.now()
+        # the VM's timebase and the reports count from the first cycle, as in the
+        # standalone program (whose core is built just before its loop)
+        self.core.ticks = TickSource(self.clock)
+        self.pacer = Pacer(self.stats, self.io, self.cycle, self.report, now)
+        self.running = True
+        self._timer = self.clock.call_at(now, self._cycle)
+
+    def _cycle(self) -> None:
+        self._timer = None
+        if not self.running:
+            return
+        self._started = self.clock.now()
+        self._script = cycle_script(self.core, self.io, self.line, self.rid, self.keeper,
+                                    self.stats)
+        self._resume(None)
+
+    def _resume(self, outcome: Outcome | PortGone | None) -> None:
+        """Take the script to its next transaction (or its end) with ``outcome``."""
+        script = self._script
+        if not self.running or script is None:
+            return
+        try:
+            if isinstance(outcome, PortGone):
+                script.throw(outcome)  # ends the script: caught just below
+            transaction = script.send(outcome)  # type: ignore[arg-type]
+        except StopIteration:
+            self._script = None
+            when = self.pacer.finished(self._started, self.clock.now())
+            self._timer = self.clock.call_at(when, self._cycle)
+            return
+        except PortGone as e:
+            self._script = None
+            self.pacer.gone(e)
+            self.stop()
+            return
+        self.master.begin(transaction, self._resume)
+
+    def stop(self) -> None:
+        """End the program: no further cycle or transaction, ports closed, the final
+        summary logged (once)."""
+        if self.ended:
+            return
+        self.running, self.ended = False, True
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
+        self.master.cancel()
+        if self._script is not None:
+            self._script.close()
+            self._script = None
+        _close(self.master.port, self.radio_port)
+        log.info("%s", summary(self.stats, self.io, last=True))
+
+    def status(self) -> dict[str, Any]:
+        s = self.io.stats
+        return {"cycles": self.stats.cycles, "polls": s.polls, "failures": s.failures,
+                "faults": s.faults, "moves": self.stats.moves,
+                "comm_fault": self.io.comm_fault}
+
+
+def hosted(argv: list[str], host: Host) -> HostedDecision:
+    """The program hosted by the bench (:mod:`core.hosting`): ``argv`` as :func:`main`
+    takes it, parsed by the same parser; a usage or file error is a :class:`HostError`
+    with the line the standalone program prints. Not started yet."""
+    args = parse_hosted(build_parser(), argv)
+    if args.verbose:
+        log.setLevel(logging.DEBUG)
+    try:
+        core = build_core(args, host.clock)
+    except SetupError as e:
+        raise HostError(str(e)) from None
+    modbus_port = host.open(args.modbus, args.baud)
+    try:
+        radio_port = host.open(args.radio, args.radio_baud)
+    except BaseException:
+        _close(modbus_port)
+        raise
+    name = f"modbus {args.modbus}"
+    io = ModbusIo(None, core.map, host.clock, args.cycle, name=name)
+    master = RtuMaster(modbus_port, host.clock, args.timeout, name=name)
+    return HostedDecision(core, io, master, radio_port, args.rid, host.clock, args.cycle,
+                          args.report, radio_name=f"radio {args.radio}",
+                          banner=banner(args, core))
 
 
 if __name__ == "__main__":

@@ -99,7 +99,7 @@ def test_a_frame_for_the_robot_strobes_each_beacon_and_the_board_reports(bench_p
     # station and the board hear the radio on two lanes the host schedules apart: a few
     # ms either way, and one stall of the host's timers (seen up to 125 ms) makes a detection
     # late by as much. So the bound here is wide; the exact figures are checked on the
-    # virtual rig (test_detection_times_are_exact_on_the_virtual_rig).
+    # virtual panel (test_detection_times_are_exact_on_the_virtual_panel).
     assert ahead.dt_valid and ahead.itd_valid
     assert 45088 - 5000 <= ahead.dt_us <= 45088 + LATE_US
     assert abs(ahead.itd_us) <= 10  # straight ahead: both microphones together
@@ -112,27 +112,36 @@ def test_a_frame_for_the_robot_strobes_each_beacon_and_the_board_reports(bench_p
     assert status["strobe.beacons"]["fires"] == 2 and status["rx.board"]["detections"] == 2
 
 
-def test_detection_times_are_exact_on_the_virtual_rig():
-    from bench.rig import Rig
-    from mcu.kin.config import KinConfig
-    from mcu.localization import BeaconMap
+def _beacon_bench(tmp_path, world, keys_at, **options):
+    """The robot with the beacon system on the panel in virtual time (goal mode)."""
+    from bench.experiment.virtual import VirtualBench, goal_robot
+    bmap = {"beacons": [{"key": k, "x": x, "y": y} for k, (x, y) in keys_at.items()]}
+    wiring = goal_robot(str(tmp_path), ["mode=goal", "sync_step=0.2"], (0.0, 0.0, 0.0),
+                        beacon_map=bmap, **options)
+    return VirtualBench(wiring, str(tmp_path), world)
+
+
+def test_detection_times_are_exact_on_the_virtual_panel(tmp_path):
     world = World.from_config({"room": {"width": 10000, "height": 6000},
                                "beacons": [{"name": "b1", "key": "5", "at": [3430, 0],
                                             "heading": 180}],
                                "robots": {"robot": {"body": "p3dx", "pose": [0, 0, 0]}}})
-    rig = Rig(world, KinConfig(mode="goal", sync_step=0.2), None,
-              beacon_map=BeaconMap({"5": (3430.0, 0.0)}, ("5",)))
+    vb = _beacon_bench(tmp_path, world, {"5": (3430.0, 0.0)})
     got: list = []
     decoder = dtmf.DetectionDecoder()
+    port = vb.panel.wires["beacons_rx"].endpoints["mcu"].port
+    deliver = port._deliver
 
-    def board_out(data: bytes) -> None:
+    def board_out(data: bytes) -> None:  # the frames the MCU gets, with their time
         decoder.feed(data)
-        got.extend((rig.clock.now(), f) for f in decoder.frames())
+        got.extend((vb.clock.now(), f) for f in decoder.frames())
+        deliver(data)
 
-    rig.board.port.deliver = board_out  # the frames the MCU would get, with their time
-    rig.run_until(1.0)
-    rig.send_ground(radio.Echo(1, b""))
-    rig.run_until(1.5)
+    port._deliver = board_out
+    vb.run_until(1.0)
+    vb.send_ground(radio.Echo(1, b""))
+    vb.run_until(1.5)
+    vb.stop()
     (t, det), = got
     # the Echo frame: 6 bytes of DLE framing + 2 of payload = 8 bytes, 8.333 ms at 9600
     # baud: it ends at 1.008333 s. dt = 5 ms guard + 0.05 ms beacon latency + 9.992 ms
@@ -256,33 +265,27 @@ def test_standalone_runs_base_beacons_and_board_on_real_ports(tmp_path):
     assert math.isfinite(got[0].dt_us)
 
 
-def test_waveform_mode_identifies_the_burst_and_reports_it():
-    from bench.rig import Rig
-    from mcu.kin.config import KinConfig
-    from mcu.localization import BeaconMap
-    world = World.from_config({"room": {"width": 10000, "height": 6000},
-                               "beacons": [{"name": "b1", "key": "#", "at": [3000, 0],
+def _one_echo_board(run_dir, room, x: float, **receiver_options):
+    """The receiver board's counters after one ground Echo, with beacon '#' at (x, 0)."""
+    world = World.from_config({"room": room,
+                               "beacons": [{"name": "b1", "key": "#", "at": [x, 0],
                                             "heading": 180}],
                                "robots": {"robot": {"body": "p3dx", "pose": [0, 0, 0]}}})
-    rig = Rig(world, KinConfig(mode="goal", sync_step=0.2), None,
-              beacon_map=BeaconMap({"#": (3000.0, 0.0)}, ("#",)),
-              receiver_options={"waveform": True})
-    rig.run_until(1.0)
-    rig.send_ground(radio.Echo(1, b""))
-    rig.run_until(1.5)
-    assert rig.board.stats["detections"] == 1 and rig.board.stats["rejected"] == 0
+    vb = _beacon_bench(run_dir, world, {"#": (x, 0.0)},
+                       receiver_options={"waveform": True, **receiver_options})
+    vb.run_until(1.0)
+    vb.send_ground(radio.Echo(1, b""))
+    vb.run_until(1.5)
+    vb.stop()
+    return vb.device("beacons_rx.board").stats
+
+
+def test_waveform_mode_identifies_the_burst_and_reports_it(tmp_path):
+    near = _one_echo_board(tmp_path / "near", {"width": 10000, "height": 6000}, 3000.0)
+    assert near["detections"] == 1 and near["rejected"] == 0
     # a beacon far beyond the room's noise floor: the waveform decoder cannot identify it
-    far = World.from_config({"room": None,
-                             "beacons": [{"name": "b1", "key": "#", "at": [25000, 0],
-                                          "heading": 180}],
-                             "robots": {"robot": {"body": "p3dx", "pose": [0, 0, 0]}}})
-    rig2 = Rig(far, KinConfig(mode="goal", sync_step=0.2), None,
-               beacon_map=BeaconMap({"#": (25000.0, 0.0)}, ("#",)),
-               receiver_options={"waveform": True, "min_snr_db": -20})
-    rig2.run_until(1.0)
-    rig2.send_ground(radio.Echo(1, b""))
-    rig2.run_until(1.5)
-    assert rig2.board.stats["detections"] == 0 and rig2.board.stats["heard"] == 1
+    far = _one_echo_board(tmp_path / "far", None, 25000.0, min_snr_db=-20)
+    assert far["detections"] == 0 and far["heard"] == 1
 
 
 @settings(max_examples=150, deadline=None)

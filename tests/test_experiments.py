@@ -1,9 +1,11 @@
-"""Scenario files and their runs on the virtual rig: the short thesis experiments end to end,
-every spec error with its line, expectations, the trail and the printed table."""
+"""Scenario files and their runs on the panel in virtual time: the short thesis experiments
+end to end, determinism (metrics and capture files), every spec error with its line,
+expectations, the trail and the printed table."""
 
 from __future__ import annotations
 
 import json
+import os
 import textwrap
 from pathlib import Path
 from types import SimpleNamespace
@@ -18,13 +20,20 @@ from bench.experiment.spec import (SpecError, check_expectations, load_scenario,
 pytestmark = pytest.mark.timeout(90)
 
 PNG_SIGNATURE = bytes.fromhex("89 50 4E 47 0D 0A 1A 0A")
+ROBOT = os.path.abspath(find("robot"))  # the shipped base wiring
 
-BASE = """\
+BASE = f"""\
+base: {ROBOT}
 world:
-  room: {width: 10000, height: 10000}
-  robots: {robot: {body: p3dx, pose: [0, 0, 0]}}
-kinematic: {mode: goal}
-goals: [[1000, 0]]
+  room: {{width: 10000, height: 10000}}
+  robots: {{robot: {{body: p3dx, pose: [0, 0, 0]}}}}
+programs:
+  pheromone-server: null
+  kinematic:
+    cmd: [python, -m, mcu.kinematic, --pioneer, "{{ports.base.mcu}}", --radio,
+          "{{ports.radio.robot}}", --set, mode=goal]
+experiment:
+  goals: [[1000, 0]]
 """
 
 
@@ -64,81 +73,122 @@ def test_a_short_scenario_meets_its_expectations(name, tmp_path):
     assert data["failures"] == []
 
 
+def test_two_runs_with_the_same_seed_are_identical_to_the_byte(tmp_path):
+    sc = load_scenario(find("obstacle"))
+    a = run(sc, run_dir=str(tmp_path / "a"))
+    b = run(load_scenario(find("obstacle")), run_dir=str(tmp_path / "b"))
+    strip = ("cpu_s", "realtime_ratio")
+    assert {k: v for k, v in a.metrics.items() if k not in strip} == \
+        {k: v for k, v in b.metrics.items() if k not in strip}
+    assert a.bench.samples == b.bench.samples
+    for name in ("base.jsonl", "radio.jsonl"):
+        left = (tmp_path / "a" / "capture" / name).read_bytes()
+        assert len(left) > 1000
+        assert left == (tmp_path / "b" / "capture" / name).read_bytes(), name
+    assert (tmp_path / "a" / "logs" / "kinematic.log").read_bytes() == \
+        (tmp_path / "b" / "logs" / "kinematic.log").read_bytes()
+
+
+def test_a_run_without_a_run_dir_leaves_nothing_behind(tmp_path, monkeypatch):
+    import tempfile
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    sc = parse_scenario(BASE, str(tmp_path / "ok.yaml"))
+    outcome = run(sc)
+    assert outcome.run_dir is None and outcome.metrics["reached"] is True
+    assert list(tmp_path.iterdir()) == []
+
+
 # --- spec errors ----------------------------------------------------------------------
 
 def test_a_valid_spec_parses(tmp_path):
     sc = parse_scenario(BASE, str(tmp_path / "ok.yaml"))
-    assert sc.name == "ok" and sc.title == "ok"
-    assert sc.goals == [(1000.0, 0.0, 0)]
-    assert sc.kinematic.mode == "goal"
-    assert sc.kinematic.start == (0.0, 0.0, 0.0)  # from the world robot's pose
-    assert sc.timeout == 120.0 and sc.band == 150.0 and sc.short is False
+    assert sc.name == "ok" and sc.kinematic.mode == "goal"
+    assert sc.goals == [(1000.0, 0.0, 0)] and sc.timeout == 120.0
+    assert sc.map is None and sc.trail is None
+    assert list(sc.wiring.programs) == ["kinematic"]  # the server removed by null
+    assert sc.wiring.bases == (ROBOT,)
 
 
 def test_an_unknown_key_is_reported_with_its_line(tmp_path):
-    (p,) = _problems(BASE + "colour: red\n", tmp_path)
-    assert (p.line, p.path) == (6, "colour")
+    (p,) = _problems(BASE + "  colour: red\n", tmp_path)
+    assert (p.line, p.path) == (12, "experiment.colour")
     assert "unknown key" in p.message
-    assert str(p).startswith(f"{tmp_path / 'sc.yaml'}:6: colour: unknown key")
+
+
+def test_an_unknown_top_level_key_is_the_wiring_s_error(tmp_path):
+    (p,) = _problems(BASE + "colour: red\n", tmp_path)
+    assert (p.line, p.path) == (12, "colour")
 
 
 def test_missing_goals(tmp_path):
-    (p,) = _problems(BASE.replace("goals: [[1000, 0]]\n", ""), tmp_path)
-    assert p.path == "goals"
-    assert "expected a list" in p.message
+    (p,) = _problems(BASE.replace("  goals: [[1000, 0]]\n", "  timeout: 10\n"), tmp_path)
+    assert p.path == "experiment.goals"
+
+
+def test_no_experiment_section(tmp_path):
+    (p,) = _problems(BASE.replace("experiment:\n  goals: [[1000, 0]]\n", ""), tmp_path)
+    assert p.path == "experiment"
 
 
 def test_a_bad_goal_is_reported_with_its_line(tmp_path):
-    text = BASE.replace("goals: [[1000, 0]]", "goals:\n  - [1000, 0]\n  - [1, true]")
-    (p,) = _problems(text, tmp_path)
-    assert (p.line, p.path) == (7, "goals[1]")
-    assert "[1, True]" in p.message
+    (p,) = _problems(BASE.replace("[[1000, 0]]", "[[1000, 0], [1, 2, 3, 4]]"), tmp_path)
+    assert (p.line, p.path) == (11, "experiment.goals[1]")
 
 
 def test_a_trail_polyline_of_one_point(tmp_path):
-    (p,) = _problems(BASE + 'trail: [{polyline: "1,2"}]\n', tmp_path)
-    assert (p.line, p.path) == (6, "trail[0]")
-    assert "at least two points" in p.message
+    (p,) = _problems(BASE + '  trail: [{polyline: "0,0"}]\n', tmp_path)
+    assert p.path == "experiment.trail[0]"
 
 
 def test_a_trail_piece_of_an_unknown_kind(tmp_path):
-    (p,) = _problems(BASE + 'trail: [{spiral: "1,2"}]\n', tmp_path)
-    assert (p.line, p.path) == (6, "trail[0]")
-    assert "polyline|arc|s_curve" in p.message
+    (p,) = _problems(BASE + '  trail: [{spiral: "0,0"}]\n', tmp_path)
+    assert p.path == "experiment.trail[0]"
 
 
-def test_trail_mode_needs_a_map(tmp_path):
-    (p,) = _problems(BASE.replace("mode: goal", "mode: trail"), tmp_path)
-    assert p.path == "map"
-    assert p.message == "trail mode needs a pheromone map"
+def test_trail_mode_needs_a_pheromone_server(tmp_path):
+    (p,) = _problems(BASE.replace("mode=goal", "mode=trail"), tmp_path)
+    assert p.path == "programs"
+    assert "trail mode needs a pheromone server" in p.message
 
 
 def test_a_world_error_carries_its_line(tmp_path):
     (p,) = _problems(BASE.replace("pose: [0, 0, 0]", "pose: [0, 0, 400]"), tmp_path)
-    assert p.line == 3
+    assert p.line == 4
     assert p.path.startswith("world.robots.robot.pose")
     assert p.source == str(tmp_path / "sc.yaml")
 
 
-def test_a_kinematic_error_carries_its_line(tmp_path):
-    (p,) = _problems(BASE.replace("mode: goal", "mode: fly"), tmp_path)
-    assert (p.line, p.path) == (4, "kinematic.mode")
-    assert "'fly'" in p.message
+def test_a_kinematic_setting_error_is_at_its_program(tmp_path):
+    (p,) = _problems(BASE.replace("mode=goal", "mode=fly"), tmp_path)
+    assert (p.line, p.path) == (7, "programs.kinematic.cmd")
+    assert "mode" in p.message and "'fly'" in p.message
 
 
-def test_wiring_pointing_to_a_missing_file(tmp_path):
-    text = "wiring: missing.yaml\nkinematic: {mode: goal}\ngoals: [[1, 2]]\n"
-    problems = _problems(text, tmp_path)
-    assert len(problems) == 1
-    assert problems[0].source == str(tmp_path / "missing.yaml")
-    assert "cannot read" in problems[0].message
+def test_the_start_must_be_the_robot_s_pose(tmp_path):
+    (p,) = _problems(BASE.replace("pose: [0, 0, 0]", "pose: [-3000, 500, 90]"), tmp_path)
+    assert p.path == "programs.kinematic.cmd"
+    assert "-3000,500,90" in p.message
+
+
+def test_a_base_pointing_to_a_missing_file(tmp_path):
+    (p,) = _problems(BASE.replace(ROBOT, "missing.yaml"), tmp_path)
+    assert (p.source, p.line, p.path) == (str(tmp_path / "sc.yaml"), 1, "base")
+    assert "missing.yaml" in p.message
+
+
+def test_an_error_in_the_base_points_at_the_base(tmp_path):
+    (tmp_path / "b.yaml").write_text("wires:\n  w:\n    baud: -1\n    ends: "
+                                     "{a: {kind: pty}, b: {kind: pty}}\n")
+    (p,) = _problems("base: b.yaml\nexperiment: {goals: [[1, 2]]}\n", tmp_path)
+    assert (p.source, p.line, p.path) == (str(tmp_path / "b.yaml"), 3, "wires.w.baud")
 
 
 def test_every_problem_at_once_sorted_by_line(tmp_path):
-    text = BASE.replace("mode: goal", "mode: fly") + "colour: red\ntimeout: -1\n"
+    text = BASE.replace("pose: [0, 0, 0]", "pose: [0, 0, 400]") + "  timeout: -1\n  band: x\n"
     problems = _problems(text, tmp_path)
-    assert [p.path for p in problems] == ["kinematic.mode", "colour", "timeout"]
-    assert [p.line for p in problems] == [4, 6, 7]
+    assert [p.path.split("[")[0] for p in problems][1:] == ["experiment.timeout",
+                                                             "experiment.band"]
+    assert [p.line for p in problems] == sorted(p.line for p in problems)
 
 
 def test_load_scenario_of_a_missing_file(tmp_path):
@@ -146,6 +196,12 @@ def test_load_scenario_of_a_missing_file(tmp_path):
         load_scenario(tmp_path / "nope.yaml")
     (p,) = info.value.problems
     assert p.source == str(tmp_path / "nope.yaml")
+
+
+def test_with_settings_reaches_the_program_s_command_line(tmp_path):
+    sc = parse_scenario(BASE, str(tmp_path / "ok.yaml")).with_settings("fuzzy.me=40")
+    assert sc.kinematic.fuzzy.me == 40
+    assert sc.wiring.programs["kinematic"].cmd[-2:] == ("--set", "fuzzy.me=40")
 
 
 # --- expectations ---------------------------------------------------------------------
@@ -194,7 +250,7 @@ def test_trail_path_keeps_a_gap_between_pieces():
 
 
 def test_a_parsed_trail_is_the_joined_path(tmp_path):
-    text = BASE + 'trail: [{polyline: "0,0 500,0"}, {polyline: "500,0 500,500"}]\n'
+    text = BASE + '  trail: [{polyline: "0,0 500,0"}, {polyline: "500,0 500,500"}]\n'
     sc = parse_scenario(text, str(tmp_path / "t.yaml"))
     np.testing.assert_array_equal(sc.trail, [[0, 0], [500, 0], [500, 500]])
 
@@ -227,25 +283,13 @@ def test_list_prints_every_scenario(capsys):
     assert "short" in straight and "Fig 7.7" in straight
 
 
-# --- known defects --------------------------------------------------------------------
-
-@pytest.mark.parametrize("kinematic", ["", "kinematic:\n"])
-def test_the_odometry_origin_is_the_robot_s_pose_without_a_kinematic_section(kinematic,
-                                                                             tmp_path):
-    text = ("world:\n  room: {width: 10000, height: 10000}\n"
-            "  robots: {robot: {body: p3dx, pose: [-3000, 500, 90]}}\n"
-            "goals: [[1000, 0]]\nmap: m.txt\n" + kinematic)
-    sc = parse_scenario(text, str(tmp_path / "k.yaml"))
-    assert sc.kinematic.mode == "trail"
-    assert sc.kinematic.start == (-3000.0, 500.0, 90.0)  # as with 'kinematic: {}'
-
+# --- limits ---------------------------------------------------------------------------
 
 def test_an_unknown_expectation_bound_is_a_spec_error(tmp_path):
-    (p,) = _problems(BASE + "expect:\n  rms_xte_mm: {mx: 100}\n", tmp_path)
-    assert (p.line, p.path) == (7, "expect.rms_xte_mm")
+    (p,) = _problems(BASE + "  expect:\n    rms_xte_mm: {mx: 100}\n", tmp_path)
+    assert (p.line, p.path) == (13, "experiment.expect.rms_xte_mm")
 
 
 def test_a_non_numeric_expectation_bound_is_a_spec_error(tmp_path):
-    (p,) = _problems(BASE + "expect:\n  contacts: {max: few}\n", tmp_path)
-    assert (p.line, p.path) == (7, "expect.contacts")
-
+    (p,) = _problems(BASE + "  expect:\n    contacts: {max: few}\n", tmp_path)
+    assert (p.line, p.path) == (13, "experiment.expect.contacts")

@@ -283,7 +283,7 @@ def test_summary_keys_and_values(tmp_path):
     w.reports.feed(STATE_3 + STATE_5 + REBOUND)
     s = w.summary()
     assert set(s) == {"ended", "reached", "time_to_goal_s", "final_distance_mm", "distance_mm",
-                      "obstacles", "rebounds", "contacts", "arrivals"}
+                      "obstacles", "rebounds", "contacts", "arrivals", "moved_at_s"}
     assert s["ended"] == "goal"
     assert s["arrivals"] == [{"t_s": pytest.approx(1.1), "at": [1000.0, 0.0]}]
     assert s["reached"] is True
@@ -377,24 +377,24 @@ def test_the_radio_wire_s_frames_are_decoded(tmp_path):
     w.stop()
 
 
-def test_reports_agree_with_the_robot_s_own_counts_on_the_obstacle_scenario():
-    from bench.experiment.run import SETTLE, build_rig, find
+def test_reports_agree_with_the_robot_s_own_counts_on_the_obstacle_scenario(tmp_path):
+    from bench.experiment.run import SETTLE, build_bench, find
     from bench.experiment.spec import load_scenario
     from wires import radio
 
-    rig = build_rig(load_scenario(find("obstacle")))
+    vb = build_bench(load_scenario(find("obstacle")), str(tmp_path))
     reports = RobotReports()
-    deliver = rig.radio_up.deliver
-
-    def tap(data: bytes) -> None:  # the robot's radio bytes, as the bench's wire sees them
-        reports.feed(data)
-        deliver(data)
-
-    rig.radio_up.deliver = tap
-    rig.run_until(SETTLE)
-    rig.send_ground(radio.DefineTarget(1, 3000, 0, 0))
-    assert rig.run_while(lambda: rig.core.nav.stats.arrivals == 0, 60)
-    stats = rig.core.nav.stats
+    # the robot's radio bytes, as the bench's wire hears them
+    vb.panel.wires["radio"].listeners.append(
+        lambda sender, data: reports.feed(data) if sender == "robot" else None)
+    vb.run_until(SETTLE)
+    vb.send_ground(radio.DefineTarget(1, 3000, 0, 0))
+    try:
+        assert vb.run_while(lambda: vb.core.nav.stats.arrivals == 0, 60)
+        vb.run_until(vb.clock.now() + 0.5)  # the last report on the air
+    finally:
+        vb.stop()
+    stats = vb.core.nav.stats
     assert stats.obstacles >= 1
     assert reports.obstacles == stats.obstacles
     assert reports.rebounds == stats.rebounds

@@ -2,11 +2,8 @@
 its goal (GoalRequest, 0x7E) and the decision MCU, which sent it, answers with the same
 DefineTarget.
 
-Three views: the two cores exchanging literal bytes; the virtual rig (bench/rig.py: the
-Pioneer emulator and the kinematic core on simulated time), whose kinematic core is
-replaced mid-run by a fresh one, as a kill and a restart leave it; and a live bench
-(``prabench up``) whose kinematic MCU is killed with SIGKILL and restarted by the
-supervisor.
+Two views: the two cores exchanging literal bytes, and a live bench (``prabench up``)
+whose kinematic MCU is killed with SIGKILL and restarted by the supervisor.
 
 Literal frames: 10 02 10 10, payload, 10 03 (docs/radio.md); DefineTarget rid 1 to
 (1500, 0) heading 0 is FE 01 | DC 05 | 00 00 | 00 00 (1500 = 0x05DC).
@@ -15,7 +12,6 @@ Literal frames: 10 02 10 10, payload, 10 03 (docs/radio.md); DefineTarget rid 1 
 from __future__ import annotations
 
 import json
-import math
 import os
 import signal
 import time
@@ -24,12 +20,10 @@ from pathlib import Path
 import pytest
 
 from bench.control import request
-from bench.rig import Rig
-from emulators.world import World
 from mcu.decision import GoalKeeper
 from mcu.kin.config import KinConfig
 from mcu.kin.core import KinematicCore
-from mcu.kin.navigator import AIM, IDLE
+from mcu.kin.navigator import AIM
 from tests.conftest import ROOT
 from wires import dle, radio
 
@@ -40,7 +34,6 @@ TARGET = bytes.fromhex("10 02 10 10 FE 01 DC 05 00 00 00 00 10 03")
 AIMING = bytes.fromhex("10 02 10 10 84 01 01 10 03")
 GOAL = radio.DefineTarget(1, 1500, 0, 0)
 START_X = -1500          # mm: the robot's start, 3 m from the goal
-DECISION_CYCLE = 0.05    # s: the decision MCU answers in its next cycle
 
 
 # --- the two cores, in bytes ----------------------------------------------------------------
@@ -63,82 +56,6 @@ def test_a_restarted_core_asks_and_the_keeper_answers_in_bytes() -> None:
 
 
 # --- the virtual rig: a fresh kinematic core mid-run ----------------------------------------
-
-def recovery_rig(goal_request: float | None) -> tuple[Rig, GoalKeeper]:
-    """The virtual rig in goal mode, the decision MCU's goal keeper on the radio: it hears
-    what the robot sends and answers a GoalRequest in its next cycle. The goal goes out at
-    3 s, as a MOVE (between the robot's asks at 2 and 4 s, so that none crosses it)."""
-    world = World.from_config({"room": {"width": 8000, "height": 4000},
-                               "robots": {"robot": {"body": "p3dx",
-                                                    "pose": [START_X, 0, 0]}}})
-    config = KinConfig(mode="goal", sync_step=0.2, start=(START_X, 0.0, 0.0),
-                       goal_request=goal_request)
-    rig = Rig(world, config)
-    keeper = GoalKeeper()
-    on_air = rig.radio_up.deliver
-
-    def decision_hears(data: bytes) -> None:
-        on_air(data)
-        keeper.hear(data)
-        for target in keeper.answers():
-            rig.clock.call_later(DECISION_CYCLE, rig.send_ground, target)
-
-    rig.radio_up.deliver = decision_hears
-    rig.run_until(3.0)
-    keeper.sent(GOAL)
-    rig.send_ground(GOAL)
-    return rig, keeper
-
-
-DOWN = 3.5  # s from the kill to the restart: the Pioneer's 2 s watchdog, then 1 s braking
-
-
-def kill_and_restart(rig: Rig) -> None:
-    """SIGKILL, then the supervisor's restart ``DOWN`` s later: a dead program sends
-    nothing (a core whose output goes nowhere), and the new one is a fresh core (nothing
-    of the old one's state) on the same lines."""
-    def drop(data: bytes) -> None:
-        pass
-    rig.core = KinematicCore(rig.config, drop, drop)
-    rig.run_until(rig.clock.now() + DOWN)
-    rig.core = KinematicCore(rig.config, rig.up.write, rig.radio_up.write)
-
-
-def speed(rig: Rig) -> float:
-    return (rig.truth.v_left + rig.truth.v_right) / 2
-
-
-def test_on_the_virtual_rig_the_restarted_mcu_recovers_its_goal() -> None:
-    rig, keeper = recovery_rig(goal_request=2.0)
-    assert rig.run_while(lambda: rig.truth.pose.x < START_X + 500, 30)  # half a metre along
-    assert speed(rig) > 200
-    killed, heard_before = rig.clock.now(), len(rig.heard)
-    kill_and_restart(rig)
-    assert speed(rig) == 0                  # the Pioneer's watchdog stopped it
-    stopped_at = rig.truth.pose.x
-    assert rig.core.nav.goal is None and rig.core.nav.state == IDLE
-    # the restarted MCU asks, gets the goal again, drives on and gets there
-    assert rig.run_while(lambda: rig.core.nav.stats.arrivals == 0, 30)
-    assert math.dist((rig.truth.pose.x, rig.truth.pose.y), (1500, 0)) < 300
-    assert stopped_at < 0 and rig.clock.now() - killed < 20
-    after = rig.heard[heard_before:]
-    assert after[0] == radio.GoalRequest(1)  # the first pass of the new core asks
-    assert after.count(radio.GoalRequest(1)) == 1  # answered at once: asked once
-    assert rig.core.nav.stats.targets == 1 and keeper.resent == 1
-    assert rig.core.radio.goal_requests == 1 and rig.core.link.stats.closes == 1
-    assert keeper.goals == {}  # the robot got there: the goal is done
-
-
-def test_without_goal_recovery_the_restarted_mcu_stays_idle() -> None:
-    """The reported fault, with the extension off (``goal_request: null``, the thesis)."""
-    rig, keeper = recovery_rig(goal_request=None)
-    assert rig.run_while(lambda: rig.truth.pose.x < START_X + 500, 30)
-    kill_and_restart(rig)
-    rig.run_until(rig.clock.now() + 20)
-    assert rig.core.nav.stats.arrivals == 0 and rig.core.nav.state == IDLE
-    assert speed(rig) == 0 and rig.truth.pose.x < 0
-    assert keeper.requests == 0 and keeper.goals == {1: GOAL}
-
 
 # --- a live bench: SIGKILL, the supervisor's restart -----------------------------------------
 

@@ -202,19 +202,24 @@ tags:
   - {uid: 04A1B2C3D4E5F7, at: [1500, -350]}
 """
 
-SCENARIO = """\
-title: A test scenario
+SCENARIO = f"""\
+base: {ROOT / "scenarios" / "robot.yaml"}
 world:
-  room: {width: 10000, height: 10000}
-  robots: {robot: {body: p3dx, pose: [-3000, 0, 0]}}
-kinematic: {mode: goal, sync_step: 0.2}
-goals: [[3000, 0, 0]]
-timeout: 60
-band: 100
-server: {sigma: 600, aperture: 380, cell: 200}
-expect:
-  reached: true
-  clearance_mm: {min: 50}
+  room: {{width: 10000, height: 10000}}
+  robots: {{robot: {{body: p3dx, pose: [-3000, 0, 0]}}}}
+programs:
+  pheromone-server: null
+  kinematic:
+    cmd: [python, -m, mcu.kinematic, --pioneer, "{{ports.base.mcu}}", --radio,
+          "{{ports.radio.robot}}", "--start=-3000,0,0", --set, mode=goal]
+experiment:
+  title: A test scenario
+  goals: [[3000, 0, 0]]
+  timeout: 60
+  band: 100
+  expect:
+    reached: true
+    clearance_mm: {{min: 50}}
 """
 
 TABLE = """\
@@ -541,9 +546,9 @@ def test_kinematic_beacon_map(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("content,where,message", [
     (SCENARIO + bomb(), "s.yaml:", "aliases expand"),
-    (SCENARIO.replace("timeout: 60", "timeout: .inf"), "s.yaml:7: timeout",
+    (SCENARIO.replace("timeout: 60", "timeout: .inf"), "s.yaml:13: experiment.timeout",
      "expected a number > 0 and <= 3600, got inf"),
-    (SCENARIO.replace("[[3000, 0, 0]]", "[[3000, 0, " + HUGE + "]]"), "s.yaml:6: goals",
+    (SCENARIO.replace("[[3000, 0, 0]]", "[[3000, 0, " + HUGE + "]]"), "s.yaml:12: experiment.goals",
      "number too long"),
     (utf16(SCENARIO), "s.yaml:1: (document)", "not valid UTF-8"),
 ], ids=["bomb", "inf-timeout", "huge-heading", "utf16"])

@@ -185,3 +185,90 @@ def test_unplug_loses_what_is_in_flight_at_once_and_ends_on_time():
     lane.accept(2.5, b"y")  # the cut is over
     assert drain(lane) == [(pytest.approx(2.5 + C9600), b"y")]
     assert lane.stats.lost_unplugged == 10
+
+
+# --- silences: runs of back-to-back bytes with their line times (take_runs) -----------------
+# Golden times from the line's definition: at 9600 8N1 a character is 10 bits, 1/960 s
+# (1.0417 ms); nothing below is computed with the lane's own arithmetic.
+
+MS_PER_CHAR = 1000 / 960
+
+
+def runs_ms(runs):
+    return [(r.data, round(r.start * 1e3, 6), round(r.end * 1e3, 6)) for r in runs]
+
+
+def test_runs_at_9600_8n1_bytes_complete_every_1_0417_ms():
+    lane = Lane("a", "b", C9600)
+    lane.accept(0.0, b"abc")
+    got = []
+    while (due := lane.next_due()) is not None:
+        got += lane.take_runs(due)
+    assert runs_ms(got) == [(b"a", 0.0, 1.041667), (b"b", 1.041667, 2.083333),
+                            (b"c", 2.083333, 3.125)]
+
+
+def test_the_silence_between_two_bursts_is_next_start_minus_previous_end():
+    lane = Lane("a", "b", C9600)
+    lane.accept(0.0, bytes(8))
+    lane.accept(0.020, bytes(8))
+    first, second = lane.take_runs(1.0)     # served late: both, still apart
+    assert (first.start, second.start) == (0.0, 0.020)
+    assert first.end == pytest.approx(8 / 960, abs=1e-12)
+    assert second.end == pytest.approx(0.020 + 8 / 960, abs=1e-12)
+    assert second.start - first.end == pytest.approx(0.020 - 8 / 960, abs=1e-12)  # 11.667 ms
+
+
+def test_a_burst_arriving_while_the_line_is_busy_is_the_same_run():
+    lane = Lane("a", "b", C9600)
+    lane.accept(0.0, b"ab")
+    lane.accept(0.001, b"cd")    # the line is busy until 2.083 ms
+    assert runs_ms(lane.take_runs(1.0)) == [(b"abcd", 0.0, round(4 * MS_PER_CHAR, 6))]
+
+
+def test_a_run_taken_in_parts_continues_where_the_last_part_ended():
+    lane = Lane("a", "b", C9600)
+    lane.accept(0.0, b"hello")
+    first = lane.take_runs(3.5 / 960)
+    second = lane.take_runs(1.0)
+    assert runs_ms(first) == [(b"hel", 0.0, 3.125)]
+    assert runs_ms(second) == [(b"lo", 3.125, round(5 * MS_PER_CHAR, 6))]
+    assert lane.take_runs(2.0) == []
+
+
+def test_runs_and_take_due_hand_over_the_same_bytes():
+    bursts = [(0.0, b"abc"), (0.0005, b"de"), (0.010, b"fgh"), (0.0101, b"i"), (0.5, b"j")]
+    a, b = Lane("a", "b", C9600, seed=5), Lane("a", "b", C9600, seed=5)
+    for lane in (a, b):
+        lane.set_faults(FaultSettings(flip=0.05, drop=0.2))
+        for t, data in bursts:
+            lane.accept(t, data)
+    at = [0.002, 0.004, 0.0125, 1.0]
+    assert b"".join(a.take_due(t) for t in at) == \
+        b"".join(r.data for t in at for r in b.take_runs(t))
+    assert a.stats == b.stats
+
+
+def test_latency_shifts_the_runs_line_times():
+    lane = Lane("a", "b", C9600, faults=FaultSettings(latency=0.5))
+    lane.accept(0.0, b"ab")
+    lane.accept(0.1, b"c")
+    assert runs_ms(lane.take_runs(1.0)) == [(b"ab", 500.0, round(500 + 2 * MS_PER_CHAR, 6)),
+                                            (b"c", 600.0, round(600 + MS_PER_CHAR, 6))]
+
+
+def test_a_dropped_byte_keeps_its_line_time():
+    lane = Lane("a", "b", C9600, faults=FaultSettings(drop=1.0))
+    lane.accept(0.0, b"lost")
+    assert lane.take_runs(1.0) == []          # nothing heard: no run
+    lane.set_faults(FaultSettings())
+    lane.accept(1.0, b"x")
+    assert runs_ms(lane.take_runs(2.0)) == [(b"x", 1000.0, round(1000 + MS_PER_CHAR, 6))]
+
+
+def test_pacing_off_each_burst_is_a_run_at_its_arrival():
+    lane = Lane("a", "b", 0.0)
+    lane.accept(2.0, b"abc")
+    lane.accept(2.0, b"d")       # the same instant: back to back
+    lane.accept(2.003, b"ef")
+    assert runs_ms(lane.take_runs(3.0)) == [(b"abcd", 2000.0, 2000.0), (b"ef", 2003.0, 2003.0)]

@@ -31,9 +31,21 @@ VALID = bytes.fromhex("01 02 00 00 00 08 79 cc")
 VALID_REPLY = bytes.fromhex("01 02 01 09 61 8e")   # DI0 and DI3 on
 
 
+LENGTH_WIRING = WIRING.replace("      modules:", "      framing: length\n      modules:")
+
+
 @pytest.fixture
 def bus(bench_panel):
-    tp = bench_panel(WIRING)
+    yield from _bus(bench_panel, WIRING)
+
+
+@pytest.fixture
+def length_bus(bench_panel):
+    yield from _bus(bench_panel, LENGTH_WIRING)
+
+
+def _bus(bench_panel, wiring):
+    tp = bench_panel(wiring)
     dev = tp.panel.devices["bus.io"]
     signals = tp.panel.world.signals
     signals.update({"doorbell": 1, "io1.di3": 1})
@@ -83,14 +95,33 @@ ROWS = {
 }
 
 
+#: Framing on silences (the default) takes a segment (the bytes between two t3.5 silences)
+#: as one frame or none (SL §2.5.1.1): trailing bytes, or a second frame with no t3.5
+#: before it, spoil the segment. The length table (framing: length) answers both.
+SILENCE_ROWS = {
+    **ROWS,
+    "valid + trailer": [(VALID.hex() + "aa 55 13", ""), (VALID, VALID_REPLY)],
+    "two valid frames in one write": [(VALID.hex() + "02 04 00 00 00 01 31 f9", "")],
+}
+
+
 def _hex(x):
     return x if isinstance(x, bytes) else bytes.fromhex(x)
 
 
-@pytest.mark.parametrize("row", ROWS, ids=list(ROWS))
+@pytest.mark.parametrize("row", SILENCE_ROWS, ids=list(SILENCE_ROWS))
 def test_malformed_input_row(bus, row):
+    check_rows(bus, row, SILENCE_ROWS[row])
+
+
+@pytest.mark.parametrize("row", ROWS, ids=list(ROWS))
+def test_malformed_input_row_framing_length(length_bus, row):
+    check_rows(length_bus, row, ROWS[row])
+
+
+def check_rows(bus, row, rows):
     tp, dev, _, port = bus
-    for data, expect in ROWS[row]:
+    for data, expect in rows:
         data, expect = _hex(data), _hex(expect)
         port.write(data)
         got = bytearray()
@@ -212,11 +243,18 @@ def test_mbpoll_master(bus):
 def test_t35_from_baud():
     from emulators.modbus_io import ModbusIoDevice, t35
 
+    # the conformance suite's helper: 11-bit characters (8E1, the spec's line)
     assert t35(9600) == pytest.approx(0.004010, abs=1e-6)
     assert t35(19200) == pytest.approx(0.002005, abs=1e-6)
     assert t35(115200) == 0.00175
-    assert ModbusIoDevice({"baud": 115200}).silence == 0.00175
+    assert ModbusIoDevice().silence == pytest.approx(3.5 * 10 / 9600)  # unattached: 9600 8N1
     assert ModbusIoDevice({"silence": 0.02}).silence == 0.02
+    with pytest.raises(ValueError, match="option 'baud' is gone"):
+        ModbusIoDevice({"baud": 115200})
+    with pytest.raises(ValueError, match="framing"):
+        ModbusIoDevice({"framing": "fast"})
+    with pytest.raises(ValueError, match="turnaround"):
+        ModbusIoDevice({"turnaround": -1})
 
 
 @pytest.mark.parametrize("modules, message", [

@@ -57,8 +57,8 @@ def test_validation_errors_name_file_line_and_path():
         "(expected one of: at, say, voice)",
         "w.yaml:8: scenario[5].say: expected a command: printable ASCII without line breaks "
         "or surrounding spaces, got 'GO '",
-        "w.yaml:9: scenario[6]: expected exactly one of: set, walk, say; got set, say",
-        "w.yaml:10: scenario[7]: expected exactly one of: set, walk, say",
+        "w.yaml:9: scenario[6]: expected exactly one of: set, walk, say, fault; got set, say",
+        "w.yaml:10: scenario[7]: expected exactly one of: set, walk, say, fault",
         "w.yaml:11: scenario[8]: expected a mapping (an event), got 7",
         "w.yaml:12: scenario[9]: missing required field 'to' for a 'walk' event",
     ]

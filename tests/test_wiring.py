@@ -171,7 +171,7 @@ CASES = [
      "wiring.yaml:1: (document): expected a mapping, got 'just text'"),
     ("unknown-section", "wires: {}\nwirez: {}\n",
      "wiring.yaml:2: wirez: unknown section (expected one of: bench, wires, emulators, "
-     "programs, world, scenario, goal)"),
+     "programs, world, scenario, goal, experiment)"),
     ("unknown-field", f"wires:\n  console:\n    bauds: 9600\n    {PTY_PAIR}\n",
      "wiring.yaml:3: wires.console.bauds: unknown field (expected one of: baud, bytesize, "
      "parity, stopbits, pacing, strict_line, medium, collisions, protocol, faults, ends)"),
@@ -426,7 +426,7 @@ def test_all_problems_are_reported_sorted_by_line():
         "wiring.yaml:6: wires.w: duplicate wire name 'w' (first defined at line 2)",
         "wiring.yaml:8: programs.p.cmd: must not be empty",
         "wiring.yaml:9: wirez: unknown section (expected one of: bench, wires, emulators, "
-        "programs, world, scenario, goal)",
+        "programs, world, scenario, goal, experiment)",
     ]
 
 
@@ -594,3 +594,71 @@ def test_arbitrary_bytes_from_a_file(tmp_path: Path, data: bytes):
         assert isinstance(load_wiring(path), Wiring)
     except WiringError as e:
         assert e.problems and all(p.line >= 1 for p in e.problems)
+
+
+# --- base wirings (overlays) ----------------------------------------------------------
+
+_BASE_WIRING = """\
+wires:
+  w:
+    baud: 9600
+    ends: {a: {kind: pty}, b: {kind: pty}}
+programs:
+  p:
+    cmd: [python, -m, mcu.kinematic, --pioneer, "{ports.w.a}"]
+  q:
+    cmd: [python, -m, mcu.decision]
+world:
+  room: {width: 5000, height: 5000}
+"""
+
+
+def _overlay(tmp_path, text, base=_BASE_WIRING, folder="."):
+    (tmp_path / "base.yaml").write_text(base)
+    d = tmp_path / folder
+    d.mkdir(exist_ok=True)
+    (d / "over.yaml").write_text(text)
+    return d / "over.yaml"
+
+
+def test_an_overlay_merges_mappings_and_replaces_lists(tmp_path):
+    from bench.wiring import load_wiring
+    path = _overlay(tmp_path, "base: base.yaml\nwires:\n  w: {baud: 19200}\n"
+                              "programs:\n  q: null\n  p:\n    cmd: [python, -m, x]\n"
+                              "world:\n  robots: {r: {body: p3dx}}\n")
+    w = load_wiring(path)
+    assert w.source == str(path) and w.bases == (str(tmp_path / "base.yaml"),)
+    assert w.wires["w"].line_settings.baud == 19200
+    assert [e.name for e in w.wires["w"].ends] == ["a", "b"]  # kept from the base
+    assert list(w.programs) == ["p"] and w.programs["p"].cmd == ("python", "-m", "x")
+    assert w.world == {"room": {"width": 5000, "height": 5000},
+                       "robots": {"r": {"body": "p3dx"}}}
+
+
+def test_a_base_s_program_runs_in_the_base_s_folder(tmp_path):
+    from bench.wiring import load_wiring
+    w = load_wiring(_overlay(tmp_path, "base: ../base.yaml\n", folder="sub"))
+    assert w.programs["p"].cwd == ".."
+    assert w.world_source == str(tmp_path / "base.yaml")
+
+
+def test_a_problem_in_the_base_points_at_the_base(tmp_path):
+    from bench.wiring import WiringError, load_wiring
+    path = _overlay(tmp_path, "base: base.yaml\nwires:\n  w: {parity: Q}\n",
+                    base=_BASE_WIRING.replace("baud: 9600", "baud: -1"))
+    with pytest.raises(WiringError) as info:
+        load_wiring(path)
+    got = sorted((p.source, p.line, p.path) for p in info.value.problems)
+    assert got == [(str(tmp_path / "base.yaml"), 3, "wires.w.baud"),
+                   (str(path), 3, "wires.w.parity")]
+
+
+def test_a_missing_base_and_a_cycle_are_reported_at_the_base_key(tmp_path):
+    from bench.wiring import WiringError, load_wiring
+    for text, words in (("wires: {}\nbase: nope.yaml\n", "cannot read"),
+                        ("base: over.yaml\n", "a cycle")):
+        path = _overlay(tmp_path, text)
+        with pytest.raises(WiringError) as info:
+            load_wiring(path)
+        (p,) = info.value.problems
+        assert p.path == "base" and p.source == str(path) and words in p.message

@@ -1,6 +1,7 @@
 """ARCOS server packets: the SYNC2 reply, SIP, CONFIGpac, ENCODERpac, IOpac, JOYSTICKpac.
 
-Framing, commands and :func:`wires.arcos.annotate` are in :mod:`wires.arcos`. Offsets
+Framing is in :mod:`wires.arcos_packet`; commands and :func:`wires.arcos.annotate` (both
+directions) in :mod:`wires.arcos`, which builds on this module. Offsets
 below count from the ID byte; every field is little-endian.
 
 Standard SIP, ID 0x32 (stopped) or 0x33 (moving) (ARIA ``src/ArRobot.cpp``
@@ -29,7 +30,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, TypeAlias
 
 from wires import base
-from wires.arcos import Packet, encode_packet
+from wires.arcos_packet import Packet, encode_packet
 from wires.base import EncodeError, FrameError
 
 SYNC_REPLY, CONFIG_PAC, ENCODER_PAC, IO_PAC, JOYSTICK_PAC = 0x02, 0x20, 0x90, 0xF0, 0xF8

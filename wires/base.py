@@ -25,9 +25,6 @@ from typing import Any, Generic, Literal, TypeAlias, TypeVar
 
 DEFAULT_MAX_BUFFER = 64 * 1024
 
-#: bits a byte takes on an 8N1 UART line (start, 8 data, stop): wire time = n·10/baud
-BITS_PER_BYTE = 10
-
 
 class WireError(Exception):
     """Base of the codec errors."""

@@ -50,7 +50,8 @@ from typing import TypeAlias
 
 import crcmod.predefined
 
-from wires.base import BITS_PER_BYTE, NEED_DATA, Decoder, EncodeError, FrameError, NeedData
+from core.line import LineSettings
+from wires.base import NEED_DATA, Decoder, EncodeError, FrameError, NeedData
 
 #: CRC-8/MAXIM (Dallas 1-Wire): poly 0x31 reflected, init 0x00, no final XOR;
 #: check value crc8(b"123456789") == 0xA1.
@@ -108,7 +109,7 @@ REPLY_LEN: dict[int, int | None] = {FIRE: None, PING: 3, SET: 0}
 #: A FIRE request on the wire: A5 addr 01 02 burst seq crc8. The beacon fires when the last
 #: byte is in, FIRE_FRAME_SECONDS (7 * 10 / 19200 = 3.646 ms) after the first start bit.
 FIRE_FRAME_BYTES = 7
-FIRE_FRAME_SECONDS = FIRE_FRAME_BYTES * BITS_PER_BYTE / STROBE_BAUD
+FIRE_FRAME_SECONDS = FIRE_FRAME_BYTES * LineSettings(STROBE_BAUD).char_time
 
 
 @dataclass(frozen=True, slots=True)

@@ -8,9 +8,11 @@ One RTU frame (MODBUS over Serial Line V1.02, §2.5.1)::
       0 = broadcast, 1..247 = a server; at most 256 bytes in all
       CRC-16/MODBUS (poly 0xA001 reflected, init 0xFFFF) over address..data, low byte first
 
-A frame ends with at least 3.5 character times of silence (t3.5). This module has no
-clock: the owner of a :class:`RtuDecoder` tells it about a silence by calling
-:meth:`RtuDecoder.gap` (see there for the resync rules).
+A frame ends with at least 3.5 character times of silence (t3.5), and a silence of more
+than 1.5 character times inside a frame breaks it (t1.5); :func:`rtu_timing` gives both for
+a line, the one place their values are defined. This module has no clock: the owner of a
+:class:`RtuDecoder` tells it about a silence by calling :meth:`RtuDecoder.gap` (see there
+for the resync rules).
 
 PDUs covered: 01 read coils, 02 read discrete inputs, 03 read holding registers, 04 read
 input registers, 05 write single coil, 06 write single register, 0F write multiple coils,
@@ -24,6 +26,7 @@ from typing import Literal, TypeAlias
 
 import crcmod.predefined
 
+from core.line import LineSettings
 from wires.base import DEFAULT_MAX_BUFFER, NEED_DATA, Decoder, EncodeError, FrameError, NeedData
 
 crc16 = crcmod.predefined.mkCrcFun("modbus")  # check("123456789") == 0x4B37
@@ -50,6 +53,35 @@ FUNCTION_NAMES = {
     WRITE_COILS: "write multiple coils", WRITE_REGISTERS: "write multiple registers",
     REPORT_SERVER_ID: "report server id",
 }
+
+
+#: Above this rate t1.5 and t3.5 are fixed (SL §2.5.1.1), the spec's relief for a receiver
+#: that would otherwise time intervals of a few hundred microseconds.
+FIXED_TIMING_ABOVE = 19200
+T15_FIXED, T35_FIXED = 0.000750, 0.001750
+
+
+@dataclass(frozen=True, slots=True)
+class RtuTiming:
+    """The silences of one line, in seconds: ``char`` one character, ``t15`` the longest
+    silence allowed inside a frame, ``t35`` the silence that ends a frame."""
+
+    char: float
+    t15: float
+    t35: float
+
+
+def rtu_timing(line: LineSettings) -> RtuTiming:
+    """t1.5 and t3.5 of ``line`` (MODBUS over Serial Line V1.02, §2.5.1.1): 1.5 and 3.5
+    character times, fixed at 0.750 ms and 1.750 ms above 19200 baud.
+
+    A character is the line's own (:attr:`LineSettings.char_time`, the one byte-time rule
+    of the bench's pacing): 11 bits on the 8E1 or 8N2 line the spec asks for, 10 bits on the
+    8N1 line most modules ship with (3.646 ms t3.5 at 9600 8N1, 4.010 ms at 9600 8E1)."""
+    char = line.char_time
+    if line.baud > FIXED_TIMING_ABOVE:
+        return RtuTiming(char, T15_FIXED, T35_FIXED)
+    return RtuTiming(char, 1.5 * char, 3.5 * char)
 
 
 def crc_bytes(data: bytes) -> bytes:
@@ -341,7 +373,9 @@ def decode_response(pdu: bytes, count: int | None = None) -> Response:
 
 # -- the frame length table ---------------------------------------------------------------
 
-Direction: TypeAlias = Literal["request", "response", "both"]
+#: Which length table a decoder uses; ``none``: no table, a frame is a whole segment (the
+#: bytes between two silences), as a receiver that frames on silences alone takes it.
+Direction: TypeAlias = Literal["request", "response", "both", "none"]
 
 
 def _request_length(buf: bytearray) -> int | None:
@@ -387,7 +421,8 @@ class RtuDecoder(Decoder[Frame]):
 
     * a frame is taken as soon as the function code's length table (``direction``:
       request, response or both) says it is complete and its CRC is good, so frames that
-      arrive back to back without a gap come out one by one;
+      arrive back to back without a gap come out one by one; with ``none`` there is no
+      table and a frame is only ever a whole segment, taken at its gap;
     * otherwise the decoder waits; at :meth:`gap` whatever is left of the segment is one
       frame candidate: with 4+ bytes and a good CRC it is a frame (a function this table
       does not know, or a reply on the wire), else it is one error and all of its bytes are
@@ -409,6 +444,16 @@ class RtuDecoder(Decoder[Frame]):
     def gap(self) -> None:
         """A t3.5 silence: every byte buffered so far belongs to a finished segment."""
         self._closed = len(self._buffer)
+
+    def discard(self) -> int:
+        """Drop the bytes of the open segment (not yet closed by a gap) as one error: a
+        frame broken by a silence of more than t1.5 (SL §2.5.1.1). Returns how many."""
+        size = len(self._buffer) - self._closed
+        if size > 0:
+            del self._buffer[self._closed:]
+            self.stats.errors += 1
+            self.stats.discarded_bytes += size
+        return max(size, 0)
 
     @property
     def mid_frame(self) -> bool:

@@ -30,9 +30,10 @@ from typing import Any
 
 from bench.conformance.core import READ_TICK, RX, Case, Context, Link, Suite, describe
 from bench.conformance.table import load_table
+from core.line import LineSettings
 from core.ports import open_port
 from wires import dtmf, radio
-from wires.base import BITS_PER_BYTE, NEED_DATA, Decoder, FrameError, NeedData
+from wires.base import NEED_DATA, Decoder, FrameError, NeedData
 
 CASES_DIR = os.path.join(os.path.dirname(__file__), "cases")
 HOST_TABLE = os.path.join(CASES_DIR, "beacons_host.yaml")
@@ -42,7 +43,7 @@ MACROS: dict[str, Callable[[bytes], bytes]] = {
     "badcrc": lambda data: bytes([dtmf.crc8(data[1:]) ^ 0xFF]),
 }
 #: The detection frame's wire time at 9600 8N1 (11 bytes: 11.46 ms, docs/dtmf.md)
-DETECTION_SECONDS = dtmf.DETECTION_BYTES * BITS_PER_BYTE / dtmf.RX_BAUD
+DETECTION_SECONDS = dtmf.DETECTION_BYTES * LineSettings(dtmf.RX_BAUD).char_time
 FIRE_SEQ = 7        # the seq byte of the suite's FIRE frames (docs/dtmf.md's example)
 
 HOST_OPTIONS: dict[str, Any] = {
@@ -304,7 +305,7 @@ def _to_robot(ctx: Context, link: Link, rid: int | None = None) -> float:
     does; the time its last byte is on the air."""
     wire = radio.frame(radio.PheromoneReply(int(ctx.option("rid")) if rid is None else rid,
                                             *RADIO_REPLY))
-    return link.send(wire) + len(wire) * BITS_PER_BYTE / radio.BAUD
+    return link.send(wire) + len(wire) * LineSettings(radio.BAUD).char_time
 
 
 def _watch(ctx: Context, beacons: Beacons) -> list[Heard]:

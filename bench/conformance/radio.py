@@ -27,8 +27,9 @@ from typing import Any
 
 from bench.conformance.core import RX, Case, CaseFailed, Context, Suite, rare
 from bench.conformance.table import load_table
+from core.line import LineSettings
 from wires import dle, radio
-from wires.base import BITS_PER_BYTE, FrameError
+from wires.base import FrameError
 from wires.dle import DleDecoder, DleFrame
 
 CASES_DIR = os.path.join(os.path.dirname(__file__), "cases")
@@ -76,7 +77,7 @@ DEVICE_OPTIONS: dict[str, Any] = {
 
 def wire_time(nbytes: int, baud: int = radio.BAUD) -> float:
     """Seconds ``nbytes`` take on an 8N1 line."""
-    return nbytes * BITS_PER_BYTE / baud
+    return nbytes * LineSettings(baud).char_time
 
 
 def _wire_byte(value: Any) -> Any:

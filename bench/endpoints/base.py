@@ -20,6 +20,8 @@ from bench.config import EndSpec, WireSpec
 from core.line import LineSettings
 
 WRITE_LIMIT = 64 * 1024
+#: Write errors that mean the reader is gone: the bytes are lost, counted, not raised.
+_GONE = (errno.EIO, errno.EPIPE, errno.ECONNRESET)
 
 
 @dataclass(slots=True)
@@ -45,6 +47,13 @@ class Endpoint(ABC):
     """One end of a wire."""
 
     kind: ClassVar[str]
+    #: Whether this kind does real I/O (file descriptors, threads): only on a real-time
+    #: clock (core.clock); in-process kinds run on either clock.
+    needs_real_time: ClassVar[bool] = True
+    #: Whether the wire hands this end runs of bytes with their line times (``write_run``,
+    #: :mod:`bench.endpoints.internal`) rather than plain ``write``; a plain class
+    #: attribute, so that the relay's per-delivery check costs no failed lookup.
+    line_times: bool = False
 
     def __init__(self, spec: EndSpec, wire: WireSpec, ctx: EndpointContext) -> None:
         self.spec = spec
@@ -121,22 +130,32 @@ class FdWriter:
 
     def attach(self, fd: int | None) -> None:
         if self._fd is not None and self._backlog:
-            self._ep.ctx.clock.loop.remove_writer(self._fd)
+            self._ep.ctx.clock.remove_writer(self._fd)
         self._fd = fd
         self._backlog.clear()
 
     def write(self, data: bytes) -> None:
-        stats = self._ep.stats
-        if self._fd is None:
-            stats.lost_disconnected += len(data)
+        fd = self._fd
+        if fd is None:
+            self._ep.stats.lost_disconnected += len(data)
             return
         if self._backlog:
             self._queue(data)
             return
-        written = self._try(data)
+        try:  # _try inline: this runs once per delivery
+            written = os.write(fd, data)
+        except BlockingIOError:
+            written = 0
+        except OSError as e:
+            if e.errno not in _GONE:
+                raise
+            self._ep.stats.lost_disconnected += len(data)
+            return
+        else:
+            self._ep.stats.bytes_written += written
         if written < len(data):
             self._queue(data[written:])
-            self._ep.ctx.clock.loop.add_writer(self._fd, self._flush)
+            self._ep.ctx.clock.add_writer(fd, self._flush)
 
     def _try(self, data: bytes) -> int:
         try:
@@ -144,7 +163,7 @@ class FdWriter:
         except BlockingIOError:
             return 0
         except OSError as e:
-            if e.errno in (errno.EIO, errno.EPIPE, errno.ECONNRESET):
+            if e.errno in _GONE:
                 self._ep.stats.lost_disconnected += len(data)
                 return len(data)
             raise
@@ -162,4 +181,4 @@ class FdWriter:
         n = self._try(bytes(self._backlog))
         del self._backlog[:n]
         if not self._backlog and self._fd is not None:
-            self._ep.ctx.clock.loop.remove_writer(self._fd)
+            self._ep.ctx.clock.remove_writer(self._fd)

@@ -35,20 +35,33 @@ def _speed_constant(baud: int) -> int | None:
     return getattr(termios, f"B{baud}", None)
 
 
-def read_line_settings(fd: int, wire: LineSettings) -> LineSettings:
-    """Speed and stop bits of the pty that ``fd`` belongs to; the rest from ``wire``."""
-    cflag = termios.tcgetattr(fd)[2]
+def read_termios(fd: int, wire: LineSettings) -> tuple[LineSettings, bool]:
+    """Speed and stop bits of the pty that ``fd`` belongs to (the rest from ``wire``), and
+    whether its receiver checks parity and framing (``INPCK``), from one ``TCGETS2`` ioctl
+    (elsewhere, ``tcgetattr``). Settings equal to ``wire``'s are ``wire`` itself, so that a
+    caller can tell them apart from a change by identity."""
     try:
-        speed = _TERMIOS2.unpack(fcntl.ioctl(fd, _TCGETS2, bytes(_TERMIOS2.size)))[-1]
+        iflag, _o, cflag, _l, _line, _cc, _ispeed, speed = _TERMIOS2.unpack(
+            fcntl.ioctl(fd, _TCGETS2, bytes(_TERMIOS2.size)))
     except OSError:  # no termios2 (non-Linux): map the Bxxx constant back
-        code = termios.tcgetattr(fd)[5]
+        attrs = termios.tcgetattr(fd)
+        iflag, cflag, code = attrs[0], attrs[2], attrs[5]
         speed = next((b for b in (50, 75, 110, 134, 150, 200, 300, 600, 1200, 1800, 2400,
                                   4800, 9600, 19200, 38400, 57600, 115200, 230400)
                       if _speed_constant(b) == code), wire.baud)
-    stopbits = 2 if cflag & termios.CSTOPB else 1
+    stopbits: float = 2 if cflag & termios.CSTOPB else 1
     if stopbits == 2 and wire.stopbits == 1.5:
         stopbits = 1.5  # CSTOPB means 1.5 stop bits with 5 data bits
-    return LineSettings(speed or wire.baud, wire.bytesize, wire.parity, stopbits)
+    speed = speed or wire.baud
+    inpck = bool(iflag & termios.INPCK)
+    if speed == wire.baud and stopbits == wire.stopbits:
+        return wire, inpck
+    return LineSettings(speed, wire.bytesize, wire.parity, stopbits), inpck
+
+
+def read_line_settings(fd: int, wire: LineSettings) -> LineSettings:
+    """Speed and stop bits of the pty that ``fd`` belongs to; the rest from ``wire``."""
+    return read_termios(fd, wire)[0]
 
 
 def configure_raw(fd: int, line: LineSettings) -> None:
@@ -75,6 +88,8 @@ class PtyEndpoint(Endpoint):
         self._slave: int | None = None
         self._slave_name = ""
         self._writer = FdWriter(self)
+        # the writer's own method, one call less on a path taken once per delivery
+        self.write = self._writer.write  # type: ignore[method-assign]
         self._reading = False
         self._settings: LineSettings | None = None
         self._inpck = False
@@ -110,12 +125,12 @@ class PtyEndpoint(Endpoint):
 
     def resume_reading(self) -> None:
         if self._master is not None and not self._reading:
-            self.ctx.clock.loop.add_reader(self._master, self._on_readable)
+            self.ctx.clock.add_reader(self._master, self._on_readable)
             self._reading = True
 
     def pause_reading(self) -> None:
         if self._master is not None and self._reading:
-            self.ctx.clock.loop.remove_reader(self._master)
+            self.ctx.clock.remove_reader(self._master)
             self._reading = False
 
     def _on_readable(self) -> None:
@@ -135,9 +150,8 @@ class PtyEndpoint(Endpoint):
         if self._master is None:
             return None
         now = self.ctx.clock.now()
-        if now - self._settings_at > _SETTINGS_TTL:
-            self._settings = read_line_settings(self._master, self.wire.line_settings)
-            self._inpck = bool(termios.tcgetattr(self._master)[0] & termios.INPCK)
+        if now - self._settings_at > _SETTINGS_TTL:  # one ioctl per end per TTL at most
+            self._settings, self._inpck = read_termios(self._master, self.wire.line_settings)
             self._settings_at = now
         return self._settings
 

@@ -61,7 +61,7 @@ class SerialEndpoint(Endpoint):
         self._thread.start()
 
     def _read_loop(self) -> None:
-        loop = self.ctx.clock.loop
+        loop = self.ctx.clock
         while not self._stop.is_set():
             if not self._may_read.wait(_READ_TIMEOUT):
                 continue
@@ -89,7 +89,7 @@ class SerialEndpoint(Endpoint):
             return
         with self._lock:
             self._port = port
-        self.ctx.clock.loop.call_soon_threadsafe(self.ctx.report, f"{self.ref}: port reopened")
+        self.ctx.clock.call_soon_threadsafe(self.ctx.report, f"{self.ref}: port reopened")
 
     def _drop_port(self) -> None:
         with self._lock:

@@ -46,7 +46,7 @@ class TcpListenEndpoint(Endpoint):
         srv.listen(1)
         srv.setblocking(False)
         self._server = srv
-        self.ctx.clock.loop.add_reader(srv.fileno(), self._on_accept)
+        self.ctx.clock.add_reader(srv.fileno(), self._on_accept)
 
     def _on_accept(self) -> None:
         try:
@@ -61,7 +61,7 @@ class TcpListenEndpoint(Endpoint):
         self._client = conn
         self._writer.attach(conn.fileno())
         if self._reading:
-            self.ctx.clock.loop.add_reader(conn.fileno(), self._on_readable)
+            self.ctx.clock.add_reader(conn.fileno(), self._on_readable)
         self.ctx.report(f"{self.ref}: client {peer[0]}:{peer[1]} connected")
 
     def _on_readable(self) -> None:
@@ -80,7 +80,7 @@ class TcpListenEndpoint(Endpoint):
         """Drop the client; ``peer_gone``: it left on its own (not the bench closing)."""
         if self._client is None:
             return
-        loop = self.ctx.clock.loop
+        loop = self.ctx.clock
         loop.remove_reader(self._client.fileno())
         self._writer.attach(None)
         self._client.close()
@@ -94,17 +94,17 @@ class TcpListenEndpoint(Endpoint):
 
     def pause_reading(self) -> None:
         if self._reading and self._client is not None:
-            self.ctx.clock.loop.remove_reader(self._client.fileno())
+            self.ctx.clock.remove_reader(self._client.fileno())
         self._reading = False
 
     def resume_reading(self) -> None:
         if not self._reading and self._client is not None:
-            self.ctx.clock.loop.add_reader(self._client.fileno(), self._on_readable)
+            self.ctx.clock.add_reader(self._client.fileno(), self._on_readable)
         self._reading = True
 
     def close(self) -> None:
         self._disconnect()
         if self._server is not None:
-            self.ctx.clock.loop.remove_reader(self._server.fileno())
+            self.ctx.clock.remove_reader(self._server.fileno())
             self._server.close()
             self._server = None

@@ -7,13 +7,14 @@ acoustics, the MT8870's StD timing, the ITD timer), then the MCU's localization
 It reports the range error, the single-beacon fix error (eq. 3.16, front/back told by the
 true position as odometry would) and the trilateration error from three ranges.
 
-``drift`` drives the virtual rig round a square loop with a wheel-diameter error (the 1 %
+``drift`` drives the robot on the panel in virtual time round a square loop with a wheel-diameter error (the 1 %
 of thesis Fig 3.2) while the base station strobes the beacons after every frame to the
 robot, and compares the MCU's fused pose and odometry alone against the truth.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
 
@@ -124,20 +125,27 @@ def loop_world(wheel_error: float = 0.01) -> dict:
 
 
 def drift(laps: int = 2, side_mm: float = 4000.0, wheel_error: float = 0.01,
-          localization: str = "beacons", seed: int = 1) -> Drift:
-    """Drive ``laps`` of a square (goal mode, one corner after the other) and compare."""
+          localization: str = "beacons", seed: int = 1, run_dir: str | None = None) -> Drift:
+    """Drive ``laps`` of a square (goal mode, one corner after the other) and compare; on
+    the panel in virtual time (:func:`bench.experiment.virtual.goal_robot`), the captures
+    in ``run_dir`` (default: a temporary one)."""
     from bench.experiment.loop import drive_loop
-    from bench.rig import Rig
-    from mcu.kin.config import KinConfig
+    from bench.experiment.virtual import VirtualBench, goal_robot, temporary_run
 
     world = World.from_config(loop_world(wheel_error))
-    bmap = loc.BeaconMap({b.key: (b.x, b.y) for b in world.beacons.values()},
-                         tuple(b.key for b in world.beacons.values()))
+    bmap = {"beacons": [{"key": b.key, "x": b.x, "y": b.y} for b in world.beacons.values()]}
     x0, y0 = -side_mm / 2, -side_mm / 2
-    cfg = KinConfig(mode="goal", start=(x0, y0, 0.0), sync_step=0.2, localization=localization,
-                    beacon_map="(in memory)")
-    rig = Rig(world, cfg, None, beacon_map=bmap, poll_every=0.5, seed=seed)
-    e = drive_loop(rig, side_mm, laps)
-    fixes = rig.core.localizer.fixes if rig.core.localizer else 0
+    with contextlib.ExitStack() as stack:
+        folder = run_dir or stack.enter_context(temporary_run("prabench-beacons-"))
+        wiring = goal_robot(folder, ["mode=goal", "sync_step=0.2",
+                                     f"localization={localization}"], (x0, y0, 0.0),
+                            beacon_map=bmap, seed=seed)
+        vb = VirtualBench(wiring, folder, world)
+        vb.poll_every(0.5)
+        try:
+            e = drive_loop(vb, side_mm, laps)
+        finally:
+            vb.stop()
+    fixes = vb.core.localizer.fixes if vb.core.localizer else 0
     return Drift(e.distance_mm, e.robot_s, e.fused_max_mm, e.fused_final_mm,
                  e.odometry_max_mm, e.odometry_final_mm, fixes, e.laps)

@@ -1,7 +1,7 @@
 """The square-loop drive both localization experiments use (beacons, floor tags).
 
 The ground station sends the corners of a square one after the other (goal mode), the
-robot drives them ``laps`` times on the virtual rig, and the run is judged by how far the
+robot drives them ``laps`` times on the panel in virtual time, and the run is judged by how far the
 MCU's pose and odometry alone are from the truth.
 """
 
@@ -35,7 +35,8 @@ class LoopErrors:
 
 
 def drive_loop(rig, side_mm: float, laps: int, timeout: float = 120.0) -> LoopErrors:
-    """Drive ``laps`` of the square on ``rig`` (started at its lower-left corner)."""
+    """Drive ``laps`` of the square on ``rig`` (a :class:`bench.experiment.virtual.
+    VirtualBench`, the robot started at the square's lower-left corner)."""
     rig.run_until(SETTLE)
     nav = rig.core.nav
     for k, (x, y) in enumerate(corners(side_mm) * laps):

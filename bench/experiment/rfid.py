@@ -1,6 +1,6 @@
 """Floor-tag experiments (thesis 3.5.2, 5.3.2): odometry resets, and the two tag trails.
 
-``localization`` drives the virtual rig round a square loop over a tag grid with a
+``localization`` drives the robot on the panel in virtual time round a square loop over a tag grid with a
 wheel-diameter error (the 1 % of thesis Fig 3.2): two PN532 readers at the robot's sides,
 the kinematic MCU resetting its pose at each tag (``localization: tags``); it compares the
 MCU's pose and odometry alone against the truth.
@@ -57,8 +57,7 @@ def localization(laps: int = 3, side_mm: float = 4200.0, spacing: float = 300.0,
     readers' field is ``field_radius``, and the MCU assumes ``rfid_field`` (default: the
     same; 0: the thesis's reset onto the tag)."""
     from bench.experiment.loop import drive_loop
-    from bench.rig import Rig
-    from mcu.kin.config import KinConfig
+    from bench.experiment.virtual import VirtualBench, goal_robot, temporary_run
 
     xs, ys = map_editor.tag_grid(*ROOM, spacing)
     x0 = y0 = -side_mm / 2
@@ -67,12 +66,18 @@ def localization(laps: int = 3, side_mm: float = 4200.0, spacing: float = 300.0,
         "tags": tag_entries(map_editor.build_tags(xs, ys)),
         "robots": {"robot": {"body": "p3dx", "pose": [x0, y0, 0],
                              "odometry": {"wheel_diameter_error": wheel_error}}}})
-    cfg = KinConfig(mode="goal", start=(x0, y0, 0.0), sync_step=0.2, localization="tags",
-                    rfid_field=field_radius if rfid_field is None else rfid_field)
-    rig = Rig(world, cfg, None, rfid=("left", "right"), seed=seed,
-              reader_options={"field_radius": field_radius})
-    e = drive_loop(rig, side_mm, laps)
-    resets = rig.core.tags.resets if rig.core.tags is not None else 0
+    assumed = field_radius if rfid_field is None else rfid_field
+    with temporary_run("prabench-tags-") as folder:
+        wiring = goal_robot(folder, ["mode=goal", "sync_step=0.2", "localization=tags",
+                                     f"rfid_field={assumed}"], (x0, y0, 0.0),
+                            rfid=("left", "right"), seed=seed,
+                            reader_options={"field_radius": field_radius})
+        vb = VirtualBench(wiring, folder, world)
+        try:
+            e = drive_loop(vb, side_mm, laps)
+        finally:
+            vb.stop()
+    resets = vb.core.tags.resets if vb.core.tags is not None else 0
     return TagDrift(e.distance_mm, e.robot_s, e.fused_max_mm, e.fused_final_mm,
                     e.odometry_max_mm, e.odometry_final_mm, resets)
 
@@ -109,8 +114,7 @@ def trail(name: str, mode: str, spacing: float = 100.0, look_ahead: float = 600.
           scale: float = 2.0, root: str = ".", seed: int = 1, timeout: float = 90.0
           ) -> TagTrail:
     """Follow the thesis trail ``name`` by its tags (``mode`` tags-gradient|tags-pursuit)."""
-    from bench.rig import Rig
-    from mcu.kin.config import KinConfig
+    from bench.experiment.virtual import VirtualBench, goal_robot, temporary_run
     from wires import radio
 
     map_file, _, start, goal = TRAILS[name]
@@ -124,14 +128,19 @@ def trail(name: str, mode: str, spacing: float = 100.0, look_ahead: float = 600.
     world = World.from_config({
         "room": {"width": 10000, "height": 10000}, "tags": tag_entries(tags),
         "robots": {"robot": {"body": "p3dx", "pose": list(start)}}})
-    cfg = KinConfig(mode=mode, start=start, sync_step=0.2, localization="tags")
-    sides = ("left", "right")
-    rig = Rig(world, cfg, None, rfid=sides, seed=seed,
-              reader_options={"field_radius": spacing * 0.45})
-    rig.run_until(2.0)
-    rig.send_ground(radio.DefineTarget(cfg.rid, round(goal[0]), round(goal[1]), 0))
-    nav = rig.core.nav
-    reached = rig.run_while(lambda: nav.stats.arrivals == 0, timeout)
+    with temporary_run("prabench-tags-") as folder:
+        wiring = goal_robot(folder, [f"mode={mode}", "sync_step=0.2", "localization=tags"],
+                            start, rfid=("left", "right"), seed=seed,
+                            reader_options={"field_radius": spacing * 0.45})
+        rig = VirtualBench(wiring, folder, world)
+        try:
+            rig.run_until(2.0)
+            rig.send_ground(radio.DefineTarget(rig.config.rid, round(goal[0]), round(goal[1]),
+                                               0))
+            nav = rig.core.nav
+            reached = rig.run_while(lambda: nav.stats.arrivals == 0, timeout)
+        finally:
+            rig.stop()
     t = np.array([s.t for s in rig.samples])
     xy = np.array([(s.x, s.y) for s in rig.samples])
     keep = t >= 2.0

@@ -1,26 +1,28 @@
-"""Run a scenario on the virtual rig: metrics JSON and a trajectory PNG per run.
+"""Run a scenario on the patch panel in virtual time: metrics JSON and a trajectory PNG.
 
-``prabench scenario NAME`` (or a file path) runs one; ``--list`` shows them all. The ground
-station sends the scenario's goals one by one (the next once the robot reports arrival);
-the run ends when the last is reached or at the scenario's timeout of robot time.
+``prabench scenario NAME`` (or a file path) runs one; ``--list`` shows them all. The
+scenario's wiring runs on a :class:`~bench.panel.Panel` on a virtual clock, every program
+hosted (:mod:`bench.experiment.virtual`); the ground station sends the goals one by one
+from the radio's ``ground`` end (the next once the robot reports arrival); the run ends
+when the last is reached or at the scenario's timeout of robot time. The captures and the
+programs' logs go to a run directory: a temporary one, or ``--out-dir``'s ``NAME/``.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
+import tempfile
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from bench.experiment.metrics import as_dict, clearance, goal_metrics, track_metrics
-from bench.experiment.spec import Scenario, check_expectations, load_scenario
+from bench.experiment.spec import Scenario, build_world, check_expectations, load_scenario
+from bench.experiment.virtual import VirtualBench
 from core.files import shipped_path
-from bench.rig import Rig
-from emulators.world import World
-from ground.pheromap import CELL_MM, load_map
-from ground.pheromone_server import PheromoneService, Settings
 from wires import radio
 
 SCENARIO_DIR = shipped_path("scenarios") or "scenarios"
@@ -32,10 +34,11 @@ class Outcome:
     scenario: Scenario
     metrics: dict
     failures: list[str]
-    rig: Rig
+    bench: VirtualBench
     cpu_s: float
     png: str | None = None
     json: str | None = None
+    run_dir: str | None = None  # kept (--out-dir), else None: the temporary one is gone
 
 
 def find(name: str) -> str:
@@ -45,50 +48,66 @@ def find(name: str) -> str:
     return os.path.join(SCENARIO_DIR, name if name.endswith(".yaml") else f"{name}.yaml")
 
 
+def is_scenario(path: str) -> bool:
+    """Whether a wiring file is a scenario (has an ``experiment:`` section), not a base."""
+    with open(path, encoding="utf-8") as f:
+        return any(line.startswith("experiment:") for line in f)
+
+
 def names() -> list[str]:
-    return sorted(f[:-5] for f in os.listdir(SCENARIO_DIR) if f.endswith(".yaml"))
+    return sorted(f[:-5] for f in os.listdir(SCENARIO_DIR)
+                  if f.endswith(".yaml") and is_scenario(os.path.join(SCENARIO_DIR, f)))
 
 
-def build_rig(sc: Scenario) -> Rig:
-    service = None
-    if sc.kinematic.mode == "trail":
-        assert sc.map is not None
-        s = sc.server
-        pmap = load_map(sc.map, float(s.get("cell", CELL_MM)))
-        service = PheromoneService(pmap, Settings(sigma=float(s.get("sigma", 600)),
-                                                  aperture=float(s.get("aperture", 380)),
-                                                  scale=s.get("scale")))
-    world = World.from_config(sc.world_data)  # a fresh world: a run moves its robots
-    return Rig(world, sc.kinematic, service, robot=next(iter(world.robots)))
+def build_bench(sc: Scenario, run_dir: str) -> VirtualBench:
+    """The scenario's wiring on a panel in virtual time, with a fresh world."""
+    return VirtualBench(sc.wiring, run_dir, build_world(sc.wiring), program=sc.program)
 
 
-def run(sc: Scenario, out_dir: str | None = None) -> Outcome:
-    rig = build_rig(sc)
-    cpu0 = time.process_time()
-    rig.run_until(SETTLE)
-    nav = rig.core.nav
-    rid = sc.kinematic.rid
-    for k, (x, y, heading) in enumerate(sc.goals):
-        rig.send_ground(radio.DefineTarget(rid, round(x), round(y), heading))
-        left = sc.timeout - rig.clock.now()
-        if left <= 0 or not rig.run_while(lambda k=k: nav.stats.arrivals <= k, left):
-            break
-    rig.run_until(rig.clock.now() + 1.0)  # let it settle on its final heading
-    cpu = time.process_time() - cpu0
-    metrics = measure(sc, rig)
+def run(sc: Scenario, out_dir: str | None = None, run_dir: str | None = None) -> Outcome:
+    """Run ``sc``; PNG + JSON to ``out_dir`` (if given); captures and logs to ``run_dir``
+    (kept), or to a temporary directory removed afterwards."""
+    temp = run_dir is None
+    run_dir = tempfile.mkdtemp(prefix=f"prabench-{sc.name}-") if temp else run_dir
+    try:
+        vb = build_bench(sc, run_dir)
+        cpu0 = time.process_time()
+        try:
+            drive(sc, vb)
+        finally:
+            vb.stop()
+        cpu = time.process_time() - cpu0
+    finally:
+        if temp:
+            shutil.rmtree(run_dir, ignore_errors=True)
+    metrics = measure(sc, vb)
     metrics["cpu_s"] = round(cpu, 2)
-    metrics["realtime_ratio"] = round(rig.clock.now() / cpu, 1) if cpu > 0 else None
-    outcome = Outcome(sc, metrics, check_expectations(sc.expect, metrics), rig, cpu)
+    metrics["realtime_ratio"] = round(vb.clock.now() / cpu, 1) if cpu > 0 else None
+    outcome = Outcome(sc, metrics, check_expectations(sc.expect, metrics), vb, cpu,
+                      run_dir=None if temp else run_dir)
     if out_dir is not None:
         write(outcome, out_dir)
     return outcome
 
 
-def measure(sc: Scenario, rig: Rig) -> dict:
-    t, xy, _ = rig.arrays()
+def drive(sc: Scenario, vb: VirtualBench) -> None:
+    """The ground station's part: the goals one by one, each once the last is reached."""
+    vb.run_until(SETTLE)
+    nav = vb.core.nav
+    rid = sc.kinematic.rid
+    for k, (x, y, heading) in enumerate(sc.goals):
+        vb.send_ground(radio.DefineTarget(rid, round(x), round(y), heading))
+        left = sc.timeout - vb.clock.now()
+        if left <= 0 or not vb.run_while(lambda k=k: nav.stats.arrivals <= k, left):
+            break
+    vb.run_until(vb.clock.now() + 1.0)  # let it settle on its final heading
+
+
+def measure(sc: Scenario, vb: VirtualBench) -> dict:
+    t, xy, _ = vb.arrays()
     start = np.searchsorted(t, SETTLE)  # from the first goal on
     t, xy = t[start:], xy[start:]
-    world = rig.world
+    world = vb.world
     last = sc.goals[-1]
     gm = goal_metrics(t, xy, last[:2], sc.kinematic.near)
     people = world.people
@@ -96,27 +115,28 @@ def measure(sc: Scenario, rig: Rig) -> dict:
     def circles(at: float) -> np.ndarray:
         return np.array([(*p.position(at), p.radius) for p in people]).reshape(-1, 3)
 
-    body = rig.truth.body
+    body = vb.truth.body
     parts: list = [gm]
     if sc.trail is not None:
         parts.append(track_metrics(t, xy, sc.trail, band=sc.band))
     else:
         parts.append({"distance_mm": float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
                       if len(xy) > 1 else 0.0})
-    n = rig.core.nav.stats
+    n = vb.core.nav.stats
     parts.append({
         "clearance_mm": clearance(xy, body.radius, world.room.segments(),
                                   circles if people else None, t if people else None),
-        "contacts": rig.contacts(), "stalls": n.stalls, "obstacles": n.obstacles,
+        "contacts": vb.contacts(), "stalls": n.stalls, "obstacles": n.obstacles,
         "rebounds": n.rebounds, "goals_reached": n.arrivals, "goals": len(sc.goals),
-        "server_misses": rig.core.radio.misses, "robot_time_s": rig.clock.now()})
+        "server_misses": vb.core.radio.misses, "robot_time_s": vb.clock.now()})
     return as_dict(*parts)
 
 
 def write(outcome: Outcome, out_dir: str) -> None:
     from bench.experiment.plot import trajectory_png
+    from ground.pheromap import load_map
 
-    sc, rig = outcome.scenario, outcome.rig
+    sc, rig = outcome.scenario, outcome.bench
     os.makedirs(out_dir, exist_ok=True)
     base = os.path.join(out_dir, sc.name)
     t, xy, _ = rig.arrays()
@@ -152,8 +172,9 @@ def table(outcomes: list[Outcome]) -> list[str]:
 
 
 def main_scenario(name: str | None, out_dir: str, list_only: bool, check: bool,
-                  short: bool) -> int:
-    """``prabench scenario``: run one (or every short one, or all) and print the table."""
+                  short: bool, run_root: str | None = None) -> int:
+    """``prabench scenario``: run one (or every short one, or all) and print the table;
+    ``run_root``: each run's directory (captures, logs) is ``run_root/NAME``, kept."""
     if list_only:
         for n in names():
             sc = load_scenario(find(n))
@@ -165,7 +186,7 @@ def main_scenario(name: str | None, out_dir: str, list_only: bool, check: bool,
     outcomes = []
     for n in picked:
         sc = load_scenario(find(n))
-        outcome = run(sc, out_dir)
+        outcome = run(sc, out_dir, os.path.join(run_root, sc.name) if run_root else None)
         outcomes.append(outcome)
         print(f"{sc.name}: {outcome.png}, {outcome.json}")
         for line in outcome.failures:

@@ -1,14 +1,21 @@
-"""Scenario files (``scenarios/*.yaml``): one thesis experiment each, run on the virtual rig.
+"""Scenario files (``scenarios/*.yaml``): one thesis experiment each, a wiring run on the
+panel in virtual time.
 
-A scenario names its world, the kinematic MCU's settings, what the pheromone server serves
-(trail mode), the goals the ground station sends one after another, and the expectations
-the test suite checks. Reference: ``docs/experiments.md``. Errors read
-``file:line: path: message``, every problem at once.
+A scenario is a wiring (:mod:`bench.wiring`): usually an overlay on the shipped base
+``scenarios/robot.yaml`` (``base: robot.yaml``), adding its ``world:``, the programs'
+command lines (the kinematic MCU's settings as ``--set KEY=VALUE``, the pheromone server's
+map and parameters) and an ``experiment:`` section: title, figure, the goals the ground
+station sends one after another, the timeout, the trail the metrics measure against, and
+the expectations the test suite checks. Reference: ``docs/experiments.md``. Errors read
+``file:line: path: message``, every problem at once: the wiring's own (its loader), then
+the experiment section's and the programs' command lines.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -17,22 +24,19 @@ from typing import Any
 import numpy as np
 
 from core.errors import Problem, ProblemsError
-from core.files import find_data, line_of, load_file, read_yaml
+from core.files import MAX_YAML_BYTES, UnreadableFile, find_data, line_of, read_text
 from core.numbers import NumberError, Range, shown
 from emulators.world import World, WorldError
 from ground import map_editor, trails
-from ground.pheromap import CELL_MM, MAX_CELL_MM
-from mcu.kin.config import ConfigError, KinConfig, from_mapping
+from ground.pheromap import CELL_MM
 
-KEYS = ("title", "figure", "map", "trail", "server", "world", "wiring", "kinematic", "goals",
-        "timeout", "band", "short", "expect", "notes")
-SERVER_KEYS = ("sigma", "aperture", "scale", "cell")
-#: The numbers each setting takes (core.numbers): robot seconds, mm, the server's
-#: parameters (docs/pheromone_server.md), a goal as a radio DefineTarget carries it.
+KEYS = ("title", "figure", "trail", "goals", "timeout", "band", "short", "expect", "notes")
+KINEMATIC = "mcu.kinematic"
+SERVER = "ground.pheromone_server"
+#: The numbers each setting takes (core.numbers): robot seconds, mm, a goal as a radio
+#: DefineTarget carries it.
 TIMEOUT = Range(0, 3600, low_open=True)
 BAND = Range(0, 10000, low_open=True)
-SERVER = {"sigma": Range(0, 10000, low_open=True), "aperture": Range(0, 10000),
-          "scale": Range(0, 1e6, low_open=True), "cell": Range(100, MAX_CELL_MM, integer=True)}
 GOAL_XY = Range(-32768, 32767)  # mm, int16 on the radio
 GOAL_HEADING = Range(-360, 360, integer=True)
 TRAIL_PIECES = {"polyline": map_editor.points_arg, "arc": map_editor.arc_arg,
@@ -51,17 +55,28 @@ class Scenario:
     title: str
     figure: str
     world: World
-    kinematic: KinConfig
+    kinematic: Any                  # mcu.kin.config.KinConfig, from the program's argv
     goals: list[tuple[float, float, int]]
     timeout: float
-    map: str | None = None
+    wiring: Any = None              # bench.config.Wiring: what the panel runs
+    map: str | None = None          # the pheromone server's --map (for the plot)
     trail: np.ndarray | None = None
-    server: dict[str, float] = field(default_factory=dict)
     band: float = 150.0
     short: bool = False
     expect: dict[str, Any] = field(default_factory=dict)
     notes: str = ""
-    world_data: Mapping[str, Any] = field(default_factory=dict)
+    program: str = "kinematic"      # the wiring's kinematic MCU program
+
+    def with_settings(self, *items: str) -> "Scenario":
+        """The same scenario with ``--set KEY=VALUE`` settings added to the kinematic
+        MCU's command line (e.g. a fuzzy sweep's ``fuzzy.me=40``)."""
+        from mcu.kin.config import with_settings
+        spec = self.wiring.programs[self.program]
+        cmd = (*spec.cmd, *(a for item in items for a in ("--set", item)))
+        programs = {**self.wiring.programs, self.program: dataclasses.replace(spec, cmd=cmd)}
+        wiring = dataclasses.replace(self.wiring, programs=programs)
+        return dataclasses.replace(self, wiring=wiring,
+                                   kinematic=with_settings(self.kinematic, list(items)))
 
 
 def trail_path(pieces: list[Mapping[str, str]], cell: float = CELL_MM) -> np.ndarray:
@@ -86,12 +101,13 @@ def trail_path(pieces: list[Mapping[str, str]], cell: float = CELL_MM) -> np.nda
 class Checker:
     """Collects ``file:line: path: message`` problems of one file."""
 
-    def __init__(self, source: str, lines: Mapping[str, int]) -> None:
-        self.source, self.lines = source, lines
+    def __init__(self, source: str, lines: Mapping[str, int], prefix: str = "") -> None:
+        self.source, self.lines, self.prefix = source, lines, prefix
         self.problems: list[Problem] = []
 
     def err(self, path: str, message: str) -> None:
-        self.problems.append(Problem(self.source, line_of(self.lines, path), path, message))
+        full = f"{self.prefix}{path}"
+        self.problems.append(Problem(self.source, line_of(self.lines, full), full, message))
 
     def number(self, data: Mapping, key: str, default: float, rule: Range) -> float:
         """``data[key]`` (``default`` when absent) if ``rule`` takes it; else reported."""
@@ -103,45 +119,52 @@ class Checker:
             return default
 
 
+def _emulator_kinds() -> Any:
+    from emulators.registry import Kinds
+    return Kinds.discover()
+
+
 def parse_scenario(text: str, source: str) -> Scenario:
-    data, lines, problems = read_yaml(text, source)
-    if data is None and problems:  # refused as a whole: nothing more to say
-        raise SpecError(problems)
-    ck = Checker(source, lines)
-    ck.problems.extend(problems)
-    if not isinstance(data, dict):
-        ck.err("(document)", "expected a mapping")
+    from bench.wiring import WiringError, parse_wiring
+    try:
+        wiring = parse_wiring(text, source, emulator_kinds=_emulator_kinds())
+    except WiringError as e:
+        raise SpecError(e.problems) from None
+    return from_wiring(wiring)
+
+
+def from_wiring(wiring: Any) -> Scenario:
+    """The scenario a loaded wiring describes (its ``experiment:`` section, its kinematic
+    MCU's command line); :class:`SpecError` with every problem."""
+    source = wiring.source
+    ck = Checker(source, wiring.experiment_lines, "experiment.")
+    data = wiring.experiment
+    if not data:
+        ck.problems.append(Problem(source, 1, "experiment", "a scenario needs an "
+                                   "experiment: section (title, goals, timeout, ...)"))
         raise SpecError(ck.problems)
     for key in data:
         if key not in KEYS:
             ck.err(str(key), f"unknown key (expected one of: {', '.join(KEYS)})")
-    base = os.path.dirname(os.path.abspath(source))
-    if "wiring" in data:  # the world of a bench's wiring file, e.g. the default bench's
-        world_data, world_source, world_lines = _wiring_world(data["wiring"], base, ck)
-    else:
-        world_data, world_source, world_lines = data.get("world"), source, lines
-    world = _world(world_data, world_source, world_lines, ck)
-    kin = _kinematic(data.get("kinematic"), source, lines, ck, world)
-    goals = _goals(data.get("goals"), ck)
-    map_path = data.get("map")
-    if map_path is not None and not isinstance(map_path, str):
-        ck.err("map", f"expected a file name, got {shown(map_path)}")
-        map_path = None
-    if map_path is not None:
-        map_path = os.path.normpath(find_data(map_path, base))
+    world = _world(wiring, ck)
+    kin, program = _kinematic(wiring, ck)
+    map_path = _server_map(wiring, ck)
     if kin is not None and kin.mode == "trail" and map_path is None:
-        ck.err("map", "trail mode needs a pheromone map")
+        ck.problems.append(Problem(source, line_of(wiring.experiment_lines, "experiment"),
+                                   "programs", "trail mode needs a pheromone server "
+                                   f"(python -m {SERVER} ... --map FILE)"))
+    if kin is not None and world is not None:
+        pose = next(iter(world.robots.values())).pose
+        want = (pose.x, pose.y, float(np.degrees(pose.th)))
+        if any(abs(a - b) > 1e-6 for a, b in zip(kin.start, want)):
+            spec = wiring.programs[program]
+            ck.problems.append(Problem(
+                wiring.source, spec.line, f"programs.{program}.cmd",
+                f"--start {','.join(f'{v:g}' for v in kin.start)} is not the robot's pose "
+                f"in the world ({','.join(f'{v:g}' for v in want)}): odometry starts where "
+                "the robot stands"))
+    goals = _goals(data.get("goals"), ck)
     trail = parse_trail(data.get("trail"), ck)
-    server = data.get("server") or {}
-    if not isinstance(server, dict) or set(server) - set(SERVER_KEYS):
-        ck.err("server", f"expected a mapping with keys from {', '.join(SERVER_KEYS)}")
-        server = {}
-    sub = Checker(source, {k[len("server."):]: v for k, v in lines.items()
-                           if k.startswith("server.")})
-    server = {k: None if k == "scale" and v is None  # null: fitted to the map (auto)
-              else sub.number(server, k, 0.0, SERVER[k]) for k, v in server.items()}
-    ck.problems += [Problem(p.source, p.line or lines.get("server"), f"server.{p.path}",
-                            p.message) for p in sub.problems]
     expect = data.get("expect") or {}
     if not isinstance(expect, dict):
         ck.err("expect", "expected a mapping of metric: {min|max: number} or value")
@@ -157,49 +180,85 @@ def parse_scenario(text: str, source: str) -> Scenario:
         raise SpecError(sorted(ck.problems, key=lambda p: p.line or 0))
     name = os.path.splitext(os.path.basename(source))[0]
     return Scenario(name, source, str(data.get("title", name)), str(data.get("figure", "")),
-                    world, kin, goals, timeout, map_path, trail, dict(server), band,
+                    world, kin, goals, timeout, wiring, map_path, trail, band,
                     bool(data.get("short", False)), dict(expect), str(data.get("notes", "")),
-                    world_data or {})
+                    program)
 
 
-def _wiring_world(name: Any, base: str, ck: Checker) -> tuple[Any, str, Mapping[str, int]]:
-    from bench.wiring import WiringError, load_wiring
-    if not isinstance(name, str):
-        ck.err("wiring", f"expected a wiring file name, got {shown(name)}")
-        return None, "", {}
-    path = os.path.normpath(find_data(name, base))
+def build_world(wiring: Any) -> World:
+    """A fresh world of the wiring (a run moves its robots), its problems at the file the
+    ``world:`` section comes from."""
+    return World.from_config(wiring.world, wiring.world_source or wiring.source,
+                             wiring.world_lines)
+
+
+def _world(wiring: Any, ck: Checker) -> World | None:
     try:
-        wiring = load_wiring(path)
-    except WiringError as e:
-        ck.problems.extend(e.problems)
-        return None, path, {}
-    return dict(wiring.world), path, wiring.world_lines
-
-
-def _world(raw: Any, source: str, lines: Mapping[str, int], ck: Checker) -> World | None:
-    try:
-        return World.from_config(raw, source, lines, prefix="world")
+        world = build_world(wiring)
     except WorldError as e:
         ck.problems.extend(e.problems)
         return None
-
-
-def _kinematic(raw: Any, source: str, lines: Mapping[str, int], ck: Checker,
-               world: World | None) -> KinConfig | None:
-    raw = dict(raw or {}) if raw is None or isinstance(raw, dict) else raw
-    if isinstance(raw, dict) and "start" not in raw and world is not None and world.robots:
-        # the odometry origin is where the robot starts in the world
-        pose = next(iter(world.robots.values())).pose
-        raw["start"] = [pose.x, pose.y, float(np.degrees(pose.th))]
-    sub = {k[len("kinematic."):]: v for k, v in lines.items() if k.startswith("kinematic.")}
-    if "kinematic" in lines:  # the section's own line, for a problem about all of it
-        sub[""] = lines["kinematic"]
-    try:
-        return from_mapping(raw, source, sub)
-    except ConfigError as e:
-        ck.problems.extend(Problem(p.source, p.line, f"kinematic.{p.path}", p.message)
-                           for p in e.problems)
+    if not world.robots:
+        ck.problems.append(Problem(wiring.world_source or wiring.source,
+                                   line_of(wiring.world_lines, "world"), "world.robots",
+                                   "an experiment needs a robot"))
         return None
+    return world
+
+
+def _program(wiring: Any, module: str) -> tuple[str, Any, list[str]] | None:
+    """``(name, spec, argv)`` of the first program running ``python -m module``."""
+    from bench.hosting import hosted_module
+    for name, spec in wiring.programs.items():
+        got = hosted_module(spec)
+        if got is not None and got[0] == module:
+            return name, spec, got[1]
+    return None
+
+
+def program_folder(wiring: Any, spec: Any) -> str:
+    """The folder a program's relative file names are read from (hosted or not)."""
+    return os.path.join(os.path.dirname(os.path.abspath(wiring.source)), spec.cwd or "")
+
+
+def _kinematic(wiring: Any, ck: Checker) -> tuple[Any, str]:
+    """The kinematic MCU's configuration, from its command line as the program reads it."""
+    from core.hosting import HostError, parse_hosted
+    from mcu import kinematic
+    found = _program(wiring, KINEMATIC)
+    if found is None:
+        ck.problems.append(Problem(wiring.source, 1, "programs",
+                                   f"an experiment needs the kinematic MCU (python -m "
+                                   f"{KINEMATIC} ...)"))
+        return None, ""
+    name, spec, argv = found
+    try:
+        args = parse_hosted(kinematic.build_parser(), argv)
+        with contextlib.chdir(program_folder(wiring, spec)):
+            config, _ = kinematic.load(args)
+        return config, name
+    except (HostError, kinematic.StartError, OSError) as e:
+        ck.problems.append(Problem(wiring.source, spec.line, f"programs.{name}.cmd", str(e)))
+        return None, name
+
+
+def _server_map(wiring: Any, ck: Checker) -> str | None:
+    """The pheromone server's map file (``--map``), found as the server finds it."""
+    found = _program(wiring, SERVER)
+    if found is None:
+        return None
+    name, spec, argv = found
+    ap = argparse.ArgumentParser(add_help=False)
+    ap.add_argument("--map")
+    got, _ = ap.parse_known_args(argv)
+    if not got.map:
+        return None
+    path = os.path.normpath(find_data(got.map, program_folder(wiring, spec)))
+    if not os.path.isfile(path):
+        ck.problems.append(Problem(wiring.source, spec.line, f"programs.{name}.cmd",
+                                   f"--map {got.map}: no such file"))
+        return None
+    return path
 
 
 def _goals(raw: Any, ck: Checker) -> list[tuple[float, float, int]]:
@@ -246,7 +305,12 @@ def parse_trail(raw: Any, ck: Checker) -> np.ndarray | None:
 
 
 def load_scenario(path: str | os.PathLike) -> Scenario:
-    return load_file(path, parse_scenario, SpecError)
+    source = os.fsdecode(path)
+    try:
+        text = read_text(path, MAX_YAML_BYTES)
+    except UnreadableFile as e:
+        raise SpecError([Problem(source, e.line or 1, "(document)", e.message)]) from None
+    return parse_scenario(text, source)
 
 
 def check_expectations(expect: Mapping[str, Any], metrics: Mapping[str, Any]) -> list[str]:

@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from ground.pheromone import (DEFAULT_APERTURE, DEFAULT_SIGMA, Grid, Intensities,
+from ground.pheromone.base import (DEFAULT_APERTURE, DEFAULT_SIGMA, Grid, Intensities,
                               check_parameters)
 from ground.pheromone.reference import c_half, vector_length
 

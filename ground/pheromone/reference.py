@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 
-from ground.pheromone import (DEFAULT_APERTURE, DEFAULT_SIGMA, Grid, Intensities,
+from ground.pheromone.base import (DEFAULT_APERTURE, DEFAULT_SIGMA, Grid, Intensities,
                               check_parameters)
 
 __all__ = ["ThesisServer", "c_half", "compute", "vector_length"]

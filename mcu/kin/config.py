@@ -13,10 +13,10 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
+from core.checks import COORD_LIMIT
 from core.errors import Problem, ProblemsError
 from core.files import line_of, load_file, read_yaml
 from core.numbers import NumberError, Range, shown
-from emulators.world import COORD_LIMIT
 from mcu.kin.fuzzy import FuzzyParams
 from mcu.kin.rebound import DEFAULT_K, DEFAULT_SPTAB, bubble_limits
 
@@ -227,6 +227,42 @@ def _fuzzy(raw: Any, err: Callable[[str, str], None]) -> Any:
     except (TypeError, ValueError) as e:
         err("fuzzy", str(e))
         return ...
+
+
+def with_settings(config: KinConfig, items: list[str], source: str = "--set",
+                  beacon_map: str | None = None) -> KinConfig:
+    """``config`` with ``KEY=VALUE`` settings (``--set``; ``fuzzy.KEY=VALUE`` for the fuzzy
+    controller's), each value read as a YAML scalar or flow list (``0.2``, ``true``,
+    ``null``, ``[45, -50]``) and checked by the rules of a ``--config`` file; raises
+    :class:`ConfigError` with every refusal (path ``KEY``, no line)."""
+    import yaml
+
+    data: dict[str, Any] = {}
+    problems: list[Problem] = []
+    for item in items:
+        key, eq, text = item.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            problems.append(Problem(source, None, item or "(empty)",
+                                    "expected KEY=VALUE"))
+            continue
+        try:
+            value = yaml.safe_load(text) if text.strip() else None
+        except yaml.YAMLError:
+            problems.append(Problem(source, None, key, f"cannot read {text!r} as a value"))
+            continue
+        if key.startswith("fuzzy."):
+            data.setdefault("fuzzy", {})[key[len("fuzzy."):]] = value
+        else:
+            data[key] = value
+    if isinstance(data.get("fuzzy"), dict):  # the other fuzzy values are config's
+        data["fuzzy"] = {**{f.name: getattr(config.fuzzy, f.name) for f in fields(FuzzyParams)},
+                         **data["fuzzy"]}
+    probe = dict(data)
+    if probe.get("localization") == "beacons" and not probe.get("beacon_map"):
+        probe["beacon_map"] = beacon_map or config.beacon_map
+    checked = from_mapping(probe, source, None, problems)
+    return replace(config, **{k: getattr(checked, k) for k in data})
 
 
 def parse_config(text: str, source: str = "kin.yaml") -> KinConfig:

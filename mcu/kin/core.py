@@ -23,7 +23,8 @@ Localization aids, when their lines are given: the ultrasonic receiver board
 navigates by, and the ``tags-*`` modes steer by the tags (5.3.2).
 
 The core reads no clock: every entry point takes ``now``. The same object runs in the
-program (:mod:`mcu.kinematic`) on real ports and in the virtual rig (:mod:`bench.rig`).
+program (:mod:`mcu.kinematic`) on real ports and hosted by the bench on its clock
+(:mod:`bench.hosting`).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
+from core.line import LineSettings
 from mcu.kin.config import KinConfig
 from mcu.kin.link import ArcosLink, LinkSettings
 from mcu.kin.navigator import IDLE, Action, MapPose, Navigator
@@ -40,7 +42,7 @@ from mcu.localization import BeaconLocalizer, BeaconMap, Motion, TagLocalizer
 from mcu.localization import Detection as Fix
 from wires import radio
 from wires.arcos import Cmd, vel2_arg
-from wires.base import BITS_PER_BYTE, FrameError
+from wires.base import FrameError
 from wires.dle import DleDecoder
 from wires.dtmf import DETECTION_BYTES, RX_BAUD, DetectionDecoder
 
@@ -71,7 +73,7 @@ class KinematicCore:
                  send_rfid: Mapping[str, Callable[[bytes], None]] | None = None,
                  pioneer_baud: int = 9600) -> None:
         self.config = config
-        self.pioneer_baud = pioneer_baud
+        self.pioneer_line = LineSettings(pioneer_baud)
         self.link = ArcosLink(send_pioneer, LinkSettings(config.sync_step, config.heartbeat,
                                                          config.sip_timeout,
                                                          config.sync_restart))
@@ -137,7 +139,7 @@ class KinematicCore:
         last = self.link.last_sip
         if last is None:
             return None
-        return last - self.link.sip_bytes * BITS_PER_BYTE / self.pioneer_baud
+        return last - self.link.sip_bytes * self.pioneer_line.char_time
 
     def ahead(self, pose: MapPose, now: float) -> tuple[float, float]:
         """``pose`` (one of the last SIP's) carried on to ``now`` by the wheel speeds: where
@@ -216,7 +218,8 @@ class KinematicCore:
             if det.dt_valid:
                 dt = det.dt_us * 1e-6
             elif self._radio_frame_end is not None:
-                dt = now - self._radio_frame_end - DETECTION_BYTES * BITS_PER_BYTE / RX_BAUD
+                dt = (now - self._radio_frame_end
+                      - DETECTION_BYTES * LineSettings(RX_BAUD).char_time)
             else:
                 continue
             self.localizer.update(Fix(det.key, dt, det.itd_us * 1e-6), self._compass())
