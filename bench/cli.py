@@ -23,7 +23,6 @@ from core.errors import BenchError
 from core.files import shipped_path
 from bench.experiment.spec import SpecError
 from bench.goal import GoalError, check_goal
-from bench.hosting import virtual_problems
 from bench.panel import build_devices, build_world, sayers
 from bench.runner import read_state, run_bench
 from bench.scenario import ScenarioError, check_bindings, parse_scenario
@@ -76,17 +75,9 @@ def cmd_up(args: argparse.Namespace) -> int:
     wiring = _load(args.wiring)
     if args.speed is not None and not args.virtual:
         raise BenchError("--speed: only with --virtual (real time runs at its own pace)")
-    virtual_problems_first(wiring, args.virtual)
     return asyncio.run(run_bench(wiring, choose_run_dir(args.run_dir, wiring), args.duration,
                                  forever=args.forever, virtual=args.virtual,
                                  speed=None if args.speed in (None, "max") else args.speed))
-
-
-def virtual_problems_first(wiring: Wiring, virtual: bool) -> None:
-    """In virtual time, every end and program that needs real time, all at once."""
-    problems = virtual_problems(wiring) if virtual else []
-    if problems:
-        raise BenchError("\n".join(map(str, problems)))
 
 
 def speed_arg(text: str) -> float | str:

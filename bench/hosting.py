@@ -26,6 +26,7 @@ from typing import IO, Any
 from bench.config import REAL_TIME_KINDS, ProgramSpec, Wiring
 from bench.endpoints.program import ProgramEndpoint
 from bench.safefiles import SafeDir
+from bench.supervisor import is_python
 from bench.wiring import PLACEHOLDER_RE, expand
 from core.errors import BenchError, Problem
 from core.hosting import HostedProgram, HostError
@@ -38,8 +39,7 @@ END_SCHEME = "end:"
 def hosted_module(spec: ProgramSpec) -> tuple[str, list[str]] | None:
     """``(module, argv)`` when ``spec`` runs a hostable program, else None."""
     cmd = list(spec.cmd)
-    if len(cmd) >= 3 and os.path.basename(cmd[0]) in ("python", "python3") \
-            and cmd[1] == "-m" and cmd[2] in HOSTABLE:
+    if len(cmd) >= 3 and is_python(cmd[0]) and cmd[1] == "-m" and cmd[2] in HOSTABLE:
         return cmd[2], cmd[3:]
     return None
 
@@ -89,6 +89,15 @@ def virtual_problems(wiring: Wiring) -> list[Problem]:
                 for wire in wiring.wires.values() for end in wire.ends
                 if end.kind in REAL_TIME_KINDS]
     return problems + hosting_problems(wiring, wiring.programs)
+
+
+def check_runnable(wiring: Wiring, virtual: bool, hosted: Iterable[str]) -> None:
+    """:class:`BenchError` listing, all at once, what keeps ``wiring`` from running on the
+    clock chosen: :func:`virtual_problems` in virtual time, else :func:`hosting_problems`
+    of the ``hosted`` programs."""
+    problems = virtual_problems(wiring) if virtual else hosting_problems(wiring, hosted)
+    if problems:
+        raise BenchError("\n".join(map(str, problems)))
 
 
 class _ClockStamp(logging.Formatter):

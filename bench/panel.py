@@ -22,7 +22,7 @@ from typing import Any, Callable, Iterable
 from bench.config import FAULT_RANGES, UNPLUG_RANGE, EmulatorSpec, FaultSettings, Wiring
 from bench.endpoints import KINDS, Endpoint, EndpointContext
 from bench.endpoints.program import OpenEndpoint, ProgramEndpoint
-from bench.hosting import HostedPrograms, hosting_problems, virtual_problems
+from bench.hosting import HostedPrograms, check_runnable
 from core.errors import BenchError, ControlError, Problem
 from core.numbers import NumberError, Range
 from bench.scenario import (
@@ -163,10 +163,7 @@ class Panel:
                 for ep in w.endpoints.values()}
 
     async def start(self) -> None:
-        problems = virtual_problems(self.wiring) if self.virtual else \
-            hosting_problems(self.wiring, self.hosted_names)
-        if problems:
-            raise BenchError(str(problems[0]))
+        check_runnable(self.wiring, self.virtual, self.hosted_names)
         if self.files is None:
             self.files = SafeDir.open(self.run_dir, mode=self.wiring.bench.file_mode)
         for sub in ("ports", "logs"):  # made (or checked) now; written by others

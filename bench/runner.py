@@ -23,7 +23,7 @@ from bench.config import Wiring
 from bench.control import SOCKET_NAME, ControlServer
 from core.errors import BenchError
 from bench.goal import GoalWatcher, check_goal
-from bench.hosting import hosted_names
+from bench.hosting import check_runnable, hosted_names
 from bench.panel import Panel, build_world
 from bench.safefiles import SafeDir
 from bench.supervisor import Supervisor, kill_stale_groups
@@ -99,6 +99,8 @@ async def run_bench(wiring: Wiring, run_dir: str, duration: float | None = None,
         out.flush()
 
     run_dir = os.path.abspath(run_dir)
+    # refused before the run directory is touched (the panel checks again when it starts)
+    check_runnable(wiring, virtual, hosted_names(wiring, virtual))
     # the lock before anything is written: two benches here would share ptys and files
     with SafeDir.open(run_dir, mode=wiring.bench.file_mode) as files, files.lock(), \
             files.sub("logs") as logs:

@@ -80,9 +80,14 @@ class ProgramState:
         return self.process.pid if self.process and self.process.returncode is None else None
 
 
+def is_python(arg: str) -> bool:
+    """Whether a command's first word means the bench's own interpreter."""
+    return arg in ("python", "python3")
+
+
 def resolve_command(spec: ProgramSpec, ports: Mapping[str, str], run_dir: str) -> list[str]:
     argv = [expand(arg, ports, run_dir) for arg in spec.cmd]
-    if argv and argv[0] in ("python", "python3"):
+    if argv and is_python(argv[0]):
         argv[0] = sys.executable
     return argv
 

@@ -2,19 +2,20 @@
 
 Runs the default flat (``wiring.yaml``) in virtual time (``prabench up --virtual``) with
 seeds 1..``--seeds``, and with the decision MCU started ``K x --step`` s after the bench
-(``start_after``; a process starts late in real time, and the phase of the RDPL VM's 1 s
+(``start_after``: a process starts late in real time, and the phase of the RDPL VM's 1 s
 timebase decides when the doorbell's 15 s wait ends, so when the robot meets the visitor
-walking his loop in the corridor), and ``--real`` times in real time (``prabench up``, seed 1, each
-run about 80 s), each as its own ``prabench`` process in a temporary run directory, and
-prints, per run and as mean ± sd per mode: time to goal, cross-track rms/max against the
-trail, distance, obstacles, rebounds, contacts — from each run's ``summary.json`` — and
-the moment the robot first moved (``moved_at_s``: the doorbell story's start, which in
-real time includes the programs' start-up). It also reports the wall time of each virtual run and its ratio to the robot time.
+walking his loop in the corridor), then ``--real`` times in real time (``prabench up``,
+seed 1, about 80 s each). Each run is its own ``prabench`` process; each variant is an
+overlay of the wiring (``base:``), written with the run directories to a temporary folder.
+Printed per run and as mean ± sd per mode, from each run's ``summary.json``: when the robot
+first moved (``moved_at_s``), time to goal, cross-track rms/max against the trail,
+distance, obstacles, rebounds, contacts; and the wall time of the virtual runs.
 
 It checks its own outputs: every run must end with a summary (reached or not is reported,
-not required), and the virtual runs of one seed twice must give the same summary.
+not required), and two virtual runs of seed 1 must give the same summary. Nothing is
+written into the tree.
 
-    python benchmarks/agreement.py [--seeds 10] [--real 5] [--wiring wiring.yaml]
+    python benchmarks/agreement.py [--seeds 10] [--offsets 10] [--real 5] [--wiring F]
 """
 
 from __future__ import annotations
@@ -34,23 +35,14 @@ KEYS = ("moved_at_s", "time_to_goal_s", "rms_xte_mm", "max_xte_mm", "distance_mm
         "rebounds", "contacts")
 
 
-DECISION = "  decision:\n"
-
-
-def variant(wiring: str, seed: int, offset: float = 0.0) -> str:
-    """A copy of ``wiring`` with ``bench.seed: seed`` and the decision MCU started
-    ``offset`` s after the bench (``start_after``), beside the original (so that its
-    relative file names still resolve); the caller removes it."""
-    with open(wiring, encoding="utf-8") as f:
-        text = f.read()
-    if "  seed: 1\n" not in text or DECISION not in text:
-        raise SystemExit(f"{wiring}: expected 'seed: 1' and a program named decision")
-    text = text.replace("  seed: 1\n", f"  seed: {seed}\n", 1)
-    text = text.replace(DECISION, f"{DECISION}    start_after: {offset:.3f}\n", 1)
-    path = os.path.join(os.path.dirname(os.path.abspath(wiring)),
-                        f".agreement-{os.getpid()}-{seed}-{offset:.3f}.yaml")
+def variant(wiring: str, seed: int, offset: float, folder: str) -> str:
+    """An overlay of ``wiring`` (docs/wiring.md, Base wirings) in ``folder``: ``bench.seed``
+    and the decision MCU started ``offset`` s after the bench (``start_after``)."""
+    path = os.path.join(folder, f"seed{seed}-{offset:.3f}.yaml")
     with open(path, "w", encoding="utf-8") as f:
-        f.write(text)
+        f.write(f"base: {json.dumps(os.path.abspath(wiring))}\n"
+                f"bench: {{seed: {seed}}}\n"
+                f"programs:\n  decision: {{start_after: {offset:.3f}}}\n")
     return path
 
 
@@ -102,15 +94,12 @@ def main() -> int:
         runs = [(seed, 0.0) for seed in range(1, args.seeds + 1)]
         runs += [(1, k * args.step) for k in range(1, args.offsets)]
         for seed, offset in runs:
-            path = variant(args.wiring, seed, offset)
-            try:
-                s, wall = run(path, os.path.join(tmp, f"v{seed}-{offset}"), True)
-                if seed == 1 and offset == 0.0:
-                    again, _ = run(path, os.path.join(tmp, "v1-again"), True)
-                    if again != s:
-                        raise SystemExit("two virtual runs of seed 1 differ")
-            finally:
-                os.unlink(path)
+            path = variant(args.wiring, seed, offset, tmp)
+            s, wall = run(path, os.path.join(tmp, f"v{seed}-{offset}"), True)
+            if seed == 1 and offset == 0.0:
+                again, _ = run(path, os.path.join(tmp, "v1-again"), True)
+                if again != s:
+                    raise SystemExit("two virtual runs of seed 1 differ")
             virtual.append(s)
             walls.append((wall, s.get("time_to_goal_s") or 0))
             print(row(f"v s{seed} +{offset:.1f}s", s) + f"   wall {wall:.1f} s")

@@ -1,4 +1,5 @@
-"""Shared pieces of the benchmarks: CPU time, and the bare-timer baseline."""
+"""Shared pieces of the benchmarks: CPU time, the bare-timer baseline, a wiring of pty
+pairs and the per-byte lateness of a panel's deliveries."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ from array import array
 import os
 import resource
 import sys
+from typing import Any
 
 import numpy as np
 
@@ -72,3 +74,16 @@ def byte_lateness(samples: array) -> tuple[float, float]:
     offsets = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
     late = np.repeat(arr[:, 0], counts) - (starts + offsets * step)
     return float(np.median(late) * 1e3), float(np.percentile(late, 99) * 1e3)
+
+
+def pty_pairs(n: int, baud: int) -> Any:
+    """A wiring of ``n`` paced pty pairs (wires ``w0``..), ends ``a`` and ``b``."""
+    from bench.config import BenchSettings, EndSpec, WireSpec, Wiring
+    from core.line import LineSettings
+
+    wires = {}
+    for i in range(n):
+        name = f"w{i}"
+        wires[name] = WireSpec(name, (EndSpec(name, "a", "pty"), EndSpec(name, "b", "pty")),
+                               LineSettings(baud))
+    return Wiring("<benchmark>", BenchSettings(), wires, {}, {})

@@ -31,10 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common import byte_lateness, cpu_seconds, timer_lateness  # noqa: E402  (puts the project on sys.path)
+from common import byte_lateness, cpu_seconds, pty_pairs, timer_lateness  # noqa: E402  (puts the project on sys.path)
 
 from core.clock import LoopClock, MonotonicClock  # noqa: E402
-from bench.config import BenchSettings, EndSpec, WireSpec, Wiring  # noqa: E402
 from core.line import LineSettings  # noqa: E402
 from bench.panel import Panel  # noqa: E402
 
@@ -49,15 +48,6 @@ class Result:
     p50_ms: float
     p99_ms: float
     cpu: float
-
-
-def wiring(n: int, baud: int) -> Wiring:
-    wires = {}
-    for i in range(n):
-        name = f"w{i}"
-        wires[name] = WireSpec(name, (EndSpec(name, "a", "pty"), EndSpec(name, "b", "pty")),
-                               LineSettings(baud))
-    return Wiring("<benchmark>", BenchSettings(), wires, {}, {})
 
 
 def drive(paths: list[str], seconds: float, warmup: float) -> None:
@@ -92,7 +82,7 @@ def drive(paths: list[str], seconds: float, warmup: float) -> None:
 async def measure(n: int, baud: int, seconds: float) -> Result:
     clock = LoopClock()
     run_dir = tempfile.mkdtemp(prefix="prabench-pacing-")
-    panel = Panel(wiring(n, baud), run_dir, clock, report=lambda _m: None)
+    panel = Panel(pty_pairs(n, baud), run_dir, clock, report=lambda _m: None)
     await panel.start()
     # Flat float arrays, not a list of tuples: the cyclic GC would walk a big tuple list
     # and its pauses would show up as bench latency.

@@ -68,9 +68,8 @@ import numpy as np
 
 sys.dont_write_bytecode = True  # nothing into the tree, not even __pycache__
 
-from common import byte_lateness, cpu_seconds, process_cpu_seconds  # noqa: E402 (puts the project on sys.path)
+from common import byte_lateness, cpu_seconds, process_cpu_seconds, pty_pairs  # noqa: E402 (puts the project on sys.path)
 
-from bench.config import BenchSettings, EndSpec, WireSpec, Wiring  # noqa: E402
 from bench.panel import Panel  # noqa: E402
 from core.clock import LoopClock, MonotonicClock  # noqa: E402
 from core.line import LineSettings  # noqa: E402
@@ -220,15 +219,6 @@ def _line_times(w: np.ndarray, c: float) -> np.ndarray:
 
 # --- the relays -----------------------------------------------------------------------
 
-def wiring(n: int, baud: int) -> Wiring:
-    wires = {}
-    for i in range(n):
-        name = f"w{i}"
-        wires[name] = WireSpec(name, (EndSpec(name, "a", "pty"), EndSpec(name, "b", "pty")),
-                               LineSettings(baud))
-    return Wiring("<benchmark>", BenchSettings(), wires, {}, {})
-
-
 def driver_config(pairs, args, char_time: float) -> str:
     return json.dumps({"pairs": pairs, "rate": args.rate, "chunk": args.chunk,
                        "char_time": char_time, "warmup": args.warmup,
@@ -257,7 +247,7 @@ async def run_bench(n: int, args, coalesce: tuple[int, float] | None = None,
     clock = LoopClock()
     line = LineSettings(args.baud)
     with tempfile.TemporaryDirectory(prefix="prabench-relaycpu-") as run_dir:
-        panel = Panel(wiring(n, args.baud), run_dir, clock, report=lambda _m: None)
+        panel = Panel(pty_pairs(n, args.baud), run_dir, clock, report=lambda _m: None)
         scheduler = panel.scheduler
         if coalesce is not None:
             scheduler.coalesce(min_interval=coalesce[1], batch=coalesce[0])

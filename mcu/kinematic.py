@@ -210,16 +210,17 @@ class HostedKinematic:
     def __init__(self, core: KinematicCore, feeds: list[Feed], clock: Clock,
                  config: KinConfig, describe: str) -> None:
         self.core, self.config, self._describe = core, config, describe
-        self.passes = Passes(core, feeds, clock, config.report)
-        self.clock = clock
+        self.feeds, self.clock = feeds, clock
+        self.passes: Passes | None = None
         self._timer: Any = None
 
     def start(self) -> None:
         log.info("%s", self._describe)
-        self.passes = Passes(self.core, self.passes.feeds, self.clock, self.config.report)
+        self.passes = Passes(self.core, self.feeds, self.clock, self.config.report)
         self._timer = self.clock.call_later(0.0, self._pass)
 
     def _pass(self) -> None:
+        assert self.passes is not None  # set by start()
         start = self.passes.run_once()
         self._timer = self.clock.call_at(max(start + self.config.tick, self.clock.now()),
                                          self._pass)
@@ -228,8 +229,9 @@ class HostedKinematic:
         if self._timer is not None:
             self._timer.cancel()
             self._timer = None
-        self.passes.finish()
-        log.info("%s", summary(self.core, self.passes.stats))
+        if self.passes is not None:  # started
+            self.passes.finish()
+            log.info("%s", summary(self.core, self.passes.stats))
 
     def status(self) -> dict[str, object]:
         return self.core.status()

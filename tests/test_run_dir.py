@@ -242,20 +242,20 @@ def test_file_mode_takes_yaml_octal_or_text_and_only_the_four_modes():
 
 # --- an unsafe or uncreatable run directory ------------------------------------------------
 
-def _writable(tmp: Path) -> tuple[Path, str]:
-    run = tmp / "run"
-    run.mkdir()
-    run.chmod(0o777)
-    return run, (f"run directory {run} can be written by its group and others (mode 0777): "
-                 f"the bench will not write in it (chmod go-w {run})")
+def _mode(mode: int, who: str) -> Callable[[Path], tuple[Path, str]]:
+    """A run directory of ``mode``, writable by ``who``, and the bench's refusal."""
+    def make(tmp: Path) -> tuple[Path, str]:
+        run = tmp / "run"
+        run.mkdir()
+        run.chmod(mode)
+        return run, (f"run directory {run} can be written by {who} (mode {mode:04o}): the "
+                     f"bench will not write in it (chmod go-w {run})")
+    make.__name__ = f"_mode_{mode:o}"
+    return make
 
 
-def _group_writable(tmp: Path) -> tuple[Path, str]:
-    run = tmp / "run"
-    run.mkdir()
-    run.chmod(0o770)
-    return run, (f"run directory {run} can be written by its group (mode 0770): the bench "
-                 f"will not write in it (chmod go-w {run})")
+_writable = _mode(0o777, "its group and others")
+_group_writable = _mode(0o770, "its group")
 
 
 def _someone_else_s(tmp: Path) -> tuple[Path, str]:

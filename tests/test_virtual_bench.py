@@ -139,8 +139,10 @@ programs:
         f"{src}:11: programs.logger: only the project's programs run in-process (python -m "
         "mcu.kinematic | mcu.decision | ground.pheromone_server); this one needs real time "
         "and its own process"]
-    with pytest.raises(BenchError, match=r"w\.yaml:4: wires\.gps\.ends\.rx"):
+    with pytest.raises(BenchError) as e:  # the bench refuses them all, at once
         run_virtual(str(tmp_path / "run"), wiring)
+    assert str(e.value).splitlines() == problems
+    assert not (tmp_path / "run").exists()  # refused before the run directory is touched
 
 
 def test_a_hosted_program_with_bad_arguments_is_a_wiring_line_error(tmp_path):
